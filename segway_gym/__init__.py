@@ -1,0 +1,27 @@
+"""segway-gym: a Gymnasium environment of a Segway (wheeled inverted pendulum).
+
+Importing this package registers ``Segway-v0``::
+
+    import gymnasium as gym
+    import segway_gym
+
+    env = gym.make("Segway-v0")
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from segway_gym.envs.segway import SegwayEnv
+from segway_gym.params import SegwayParams
+from segway_gym.reward import RewardWeights
+
+__version__ = "0.1.0"
+__all__ = ["SegwayEnv", "SegwayParams", "RewardWeights", "__version__"]
+
+MAX_EPISODE_STEPS = 1000
+
+if "Segway-v0" not in registry:
+    register(
+        id="Segway-v0",
+        entry_point="segway_gym.envs.segway:SegwayEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )

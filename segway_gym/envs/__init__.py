@@ -1,0 +1,3 @@
+from segway_gym.envs.segway import SegwayEnv
+
+__all__ = ["SegwayEnv"]

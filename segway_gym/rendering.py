@@ -1,0 +1,169 @@
+"""pygame drawing of the Segway: track, wheel with a spoke, body and torque.
+
+pygame is imported only when a frame is first drawn, so the environment works
+(and trains) without it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium.error import DependencyNotInstalled
+
+from segway_gym.params import SegwayParams
+
+_INSTALL_HINT = 'pygame is not installed, run `pip install "segway-gym[render]"` (or `pip install pygame`)'
+
+BACKGROUND = (255, 255, 255)
+TRACK = (90, 90, 90)
+LIMIT = (200, 60, 60)
+WHEEL = (50, 50, 60)
+SPOKE = (235, 190, 60)
+BODY = (70, 120, 200)
+CENTRE = (20, 40, 90)
+TORQUE_POSITIVE = (220, 80, 40)
+TORQUE_NEGATIVE = (40, 150, 90)
+TEXT = (30, 30, 30)
+
+
+def import_pygame():
+    """pygame and its gfxdraw, or Gymnasium's DependencyNotInstalled with the hint."""
+    try:
+        import pygame
+        from pygame import gfxdraw
+    except ImportError as error:
+        raise DependencyNotInstalled(_INSTALL_HINT) from error
+    return pygame, gfxdraw
+
+
+class SegwayRenderer:
+    """Draws states onto an off-screen surface; shows it in a window in human mode."""
+
+    def __init__(self, params: SegwayParams, track_limit: float, render_fps: int,
+                 width: int = 600, height: int = 400):
+        self.params = params
+        self.track_limit = track_limit
+        self.render_fps = render_fps
+        self.width = width
+        self.height = height
+        # Fit the track with a margin and the whole body above the ground.
+        self.scale = min(width / (2.4 * track_limit),
+                         0.75 * height / (2 * params.wheel_radius + params.body_length))
+        self.ground_y = height - 50
+        self.window = None
+        self.clock = None
+        self.surface = None
+        self.font = None
+
+    def _to_screen(self, x: float, y: float) -> tuple[int, int]:
+        return int(round(self.width / 2 + x * self.scale)), int(round(self.ground_y - y * self.scale))
+
+    def draw(self, state, torque: float, time_s: float | None = None):
+        """Draw one frame of ``state`` under ``torque`` (N·m); returns the pygame surface."""
+        pygame, gfxdraw = import_pygame()
+        if self.surface is None:
+            pygame.font.init()
+            self.surface = pygame.Surface((self.width, self.height))
+            self.font = pygame.font.Font(None, 22)
+        surf = self.surface
+        surf.fill(BACKGROUND)
+        x, phi, _, _ = (float(v) for v in state)
+        p = self.params
+
+        # Track and its limits.
+        left, ground = self._to_screen(-1.2 * self.track_limit, 0.0)
+        right, _ = self._to_screen(1.2 * self.track_limit, 0.0)
+        pygame.draw.line(surf, TRACK, (left, ground), (right, ground), 3)
+        for side in (-1, 1):
+            sx, _ = self._to_screen(side * self.track_limit, 0.0)
+            pygame.draw.line(surf, LIMIT, (sx, ground), (sx, ground - 25), 3)
+        for metre in range(-int(self.track_limit), int(self.track_limit) + 1):
+            mx, _ = self._to_screen(metre, 0.0)
+            pygame.draw.line(surf, TRACK, (mx, ground), (mx, ground + 6), 1)
+
+        # Body: a bar from the axle B, tilted by phi (positive leans towards +x).
+        axle = (x, p.wheel_radius)
+        half_width = 0.06
+        direction = (math.sin(phi), math.cos(phi))
+        normal = (direction[1], -direction[0])
+        tip = (axle[0] + p.body_length * direction[0], axle[1] + p.body_length * direction[1])
+        corners = [
+            self._to_screen(axle[0] + half_width * normal[0], axle[1] + half_width * normal[1]),
+            self._to_screen(tip[0] + half_width * normal[0], tip[1] + half_width * normal[1]),
+            self._to_screen(tip[0] - half_width * normal[0], tip[1] - half_width * normal[1]),
+            self._to_screen(axle[0] - half_width * normal[0], axle[1] - half_width * normal[1]),
+        ]
+        gfxdraw.aapolygon(surf, corners, BODY)
+        gfxdraw.filled_polygon(surf, corners, BODY)
+        centre = self._to_screen(axle[0] + 0.5 * p.body_length * direction[0],
+                                 axle[1] + 0.5 * p.body_length * direction[1])
+        gfxdraw.filled_circle(surf, *centre, 5, CENTRE)
+
+        # Wheel, with a spoke at psi = x / R so that rolling is visible (clockwise for +x).
+        wx, wy = self._to_screen(*axle)
+        radius_px = max(3, int(round(p.wheel_radius * self.scale)))
+        gfxdraw.aacircle(surf, wx, wy, radius_px, WHEEL)
+        gfxdraw.filled_circle(surf, wx, wy, radius_px, WHEEL)
+        psi = x / p.wheel_radius
+        spoke_end = self._to_screen(axle[0] + 0.9 * p.wheel_radius * math.sin(psi),
+                                    axle[1] + 0.9 * p.wheel_radius * math.cos(psi))
+        pygame.draw.line(surf, SPOKE, (wx, wy), spoke_end, 3)
+        gfxdraw.filled_circle(surf, wx, wy, 3, SPOKE)
+
+        # Torque on the wheel: an arc around the axle, its sweep proportional to |u|.
+        fraction = max(-1.0, min(1.0, torque / p.max_torque))
+        if abs(fraction) > 1e-3:
+            colour = TORQUE_POSITIVE if fraction > 0 else TORQUE_NEGATIVE
+            arc_radius = radius_px + 8
+            rect = pygame.Rect(wx - arc_radius, wy - arc_radius, 2 * arc_radius, 2 * arc_radius)
+            sweep = abs(fraction) * 1.5 * math.pi
+            # Positive torque drives the wheel clockwise (towards +x): sweep clockwise from the top.
+            top = math.pi / 2
+            start, stop = (top - sweep, top) if fraction > 0 else (top, top + sweep)
+            pygame.draw.arc(surf, colour, rect, start, stop, 4)
+            end_angle = start if fraction > 0 else stop
+            head = (wx + arc_radius * math.cos(end_angle), wy - arc_radius * math.sin(end_angle))
+            pygame.draw.circle(surf, colour, (int(head[0]), int(head[1])), 5)
+
+        # Torque gauge and read-out.
+        gauge_left, gauge_top, gauge_width = 20, 20, 200
+        pygame.draw.rect(surf, TRACK, (gauge_left, gauge_top, gauge_width, 12), 1)
+        mid = gauge_left + gauge_width // 2
+        bar = int(round(fraction * gauge_width / 2))
+        if bar:
+            colour = TORQUE_POSITIVE if bar > 0 else TORQUE_NEGATIVE
+            pygame.draw.rect(surf, colour, (min(mid, mid + bar), gauge_top + 1, abs(bar), 10))
+        pygame.draw.line(surf, TEXT, (mid, gauge_top - 3), (mid, gauge_top + 14), 1)
+        label = f"u = {torque:+7.1f} N·m   phi = {math.degrees(phi):+6.1f}°   x = {x:+5.2f} m"
+        if time_s is not None:
+            label += f"   t = {time_s:5.2f} s"
+        surf.blit(self.font.render(label, True, TEXT), (gauge_left, gauge_top + 20))
+        return surf
+
+    def to_array(self, surface=None) -> np.ndarray:
+        """HxWx3 uint8 copy of the drawn surface."""
+        pygame, _ = import_pygame()
+        surface = self.surface if surface is None else surface
+        return np.transpose(np.array(pygame.surfarray.pixels3d(surface)), axes=(1, 0, 2)).copy()
+
+    def show(self) -> None:
+        """Blit the drawn surface to a window, paced at ``render_fps``."""
+        pygame, _ = import_pygame()
+        if self.window is None:
+            pygame.init()
+            pygame.display.init()
+            pygame.display.set_caption("Segway-v0")
+            self.window = pygame.display.set_mode((self.width, self.height))
+            self.clock = pygame.time.Clock()
+        pygame.event.pump()
+        self.window.blit(self.surface, (0, 0))
+        pygame.display.flip()
+        self.clock.tick(self.render_fps)
+
+    def close(self) -> None:
+        if self.window is not None:
+            pygame, _ = import_pygame()
+            pygame.display.quit()
+            pygame.quit()
+            self.window = None

@@ -1,0 +1,77 @@
+"""The reward: a survival bonus minus a bounded quadratic (LQR-shaped) cost.
+
+cost = tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·x²
+       + velocity_weight·x_dot² + torque_weight·a²,       a = u / max_torque ∈ [-1, 1]
+reward = alive_bonus - min(cost, max_cost)
+
+Near the upright the reward is exactly ``alive_bonus`` minus the quadratic form
+x^T Q x + a^T R a, so the LQR controller of :mod:`segway_gym.controllers`,
+built from these same weights, optimises what RL agents are paid for. Capping
+the cost keeps every step's reward inside [alive_bonus - max_cost, alive_bonus].
+With the defaults (max_cost = alive_bonus = 1) the reward lies in [0, 1], so
+staying up is never worse than falling.
+
+Like the physics, these functions are plain arithmetic and serve floats and
+arrays alike; ``minimum`` is ``min`` for floats and ``numpy.minimum`` for arrays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+COST_TERMS = ("cost_tilt", "cost_tilt_rate", "cost_position", "cost_velocity", "cost_torque")
+
+
+@dataclass(frozen=True, slots=True)
+class RewardWeights:
+    """Weights of the reward. All are non-negative; ``max_cost`` must be positive."""
+
+    alive_bonus: float = 1.0
+    """Paid every step the Segway is up (the survival bonus)."""
+    tilt_weight: float = 10.0
+    """Per rad² of tilt phi."""
+    tilt_rate_weight: float = 0.1
+    """Per (rad/s)² of tilt rate phi_dot."""
+    position_weight: float = 0.1
+    """Per m² of distance x from the origin."""
+    velocity_weight: float = 0.1
+    """Per (m/s)² of wheel velocity x_dot."""
+    torque_weight: float = 0.1
+    """Per unit² of the normalised action a = u / max_torque."""
+    max_cost: float = 1.0
+    """Cap on the per-step cost, which bounds the reward from below."""
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{field.name} must be a finite number, got {value!r}")
+            if value < 0 or (field.name == "max_cost" and value == 0):
+                bound = "positive" if field.name == "max_cost" else "non-negative"
+                raise ValueError(f"{field.name} must be {bound}, got {value!r}")
+            object.__setattr__(self, field.name, float(value))
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+def cost_terms(state, action, weights):
+    """The five quadratic cost terms, in the order of :data:`COST_TERMS`.
+
+    ``action`` is the normalised, already clipped action a = u / max_torque.
+    """
+    x, phi, x_dot, phi_dot = state
+    return (
+        weights.tilt_weight * phi * phi,
+        weights.tilt_rate_weight * phi_dot * phi_dot,
+        weights.position_weight * x * x,
+        weights.velocity_weight * x_dot * x_dot,
+        weights.torque_weight * action * action,
+    )
+
+
+def reward_from_cost(cost, weights, minimum=min):
+    """alive_bonus - min(cost, max_cost)."""
+    return weights.alive_bonus - minimum(cost, weights.max_cost)

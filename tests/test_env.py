@@ -1,0 +1,258 @@
+"""Segway-v0 as a Gymnasium environment."""
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.error import DependencyNotInstalled
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import segway_gym
+from segway_gym import SegwayEnv, SegwayParams, physics
+from tests.strategies import params as params_strategy
+
+
+def test_gymnasium_env_checker_passes():
+    gym_check_env(SegwayEnv(), skip_render_check=True)
+    gym_check_env(gym.make("Segway-v0").unwrapped, skip_render_check=True)
+
+
+def test_sb3_env_checker_passes():
+    sb3_check_env(SegwayEnv(), warn=True)
+
+
+def test_registration_has_a_time_limit_of_1000_steps():
+    spec = gym.spec("Segway-v0")
+    assert spec.max_episode_steps == 1000
+    env = gym.make("Segway-v0")
+    assert isinstance(env.unwrapped, SegwayEnv)
+
+
+def test_make_with_module_prefix_works_without_import():
+    code = "import gymnasium as gym; e = gym.make('segway_gym:Segway-v0'); e.reset(seed=0); print(e.spec.id)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "Segway-v0"
+
+
+def test_spaces_and_read_only_attributes():
+    env = SegwayEnv(tilt_limit=0.4, track_limit=2.0)
+    assert env.action_space == gym.spaces.Box(-1, 1, (1,), np.float32)
+    assert env.observation_space.dtype == np.float32
+    big = np.finfo(np.float32).max
+    np.testing.assert_array_equal(env.observation_space.high, np.array([4.0, 0.8, big, big], dtype=np.float32))
+    assert env.state is None
+    obs, _ = env.reset(seed=3)
+    assert env.state.dtype == np.float64 and env.state.shape == (4,)
+    np.testing.assert_allclose(obs, env.state.astype(np.float32))
+    env.state[1] = 99.0  # a copy: the env is untouched
+    assert env.state[1] != 99.0
+    for name in ("state", "params", "dt"):
+        with pytest.raises(AttributeError):
+            setattr(env, name, None)
+    assert env.dt == 0.01 and env.params == SegwayParams()
+    assert env.metadata["render_fps"] == 100
+    assert SegwayEnv(dt=0.02).metadata["render_fps"] == 50
+
+
+def test_step_follows_the_physics_and_reports_torque_and_energy():
+    p = SegwayParams()
+    env = SegwayEnv(params=p, substeps=2)
+    start = [0.1, -0.05, 0.2, 0.3]
+    env.reset(options={"state": start})
+    obs, reward, terminated, truncated, info = env.step(np.array([0.25], dtype=np.float32))
+    expected = physics.integrate(tuple(start), 0.25 * p.max_torque, 0.01, 2, p)
+    np.testing.assert_array_equal(env.state, expected)
+    assert info["torque"] == pytest.approx(0.25 * p.max_torque)
+    assert info["energy"] == pytest.approx(physics.mechanical_energy(expected, p))
+    terms = ["cost_tilt", "cost_tilt_rate", "cost_position", "cost_velocity", "cost_torque"]
+    assert info["cost"] == pytest.approx(sum(info[t] for t in terms))
+    w = env.task.weights
+    assert info["cost_tilt"] == pytest.approx(w.tilt_weight * expected[1] ** 2)
+    assert info["cost_torque"] == pytest.approx(w.torque_weight * 0.25**2)
+    assert reward == pytest.approx(w.alive_bonus - info["cost"])
+    assert not terminated and not truncated
+
+
+def test_actions_are_clipped():
+    env = SegwayEnv()
+    env.reset(options={"state": [0, 0.1, 0, 0]})
+    _, _, _, _, info = env.step(np.array([7.0]))
+    clipped = env.state
+    env.reset(options={"state": [0, 0.1, 0, 0]})
+    env.step(np.array([1.0]))
+    np.testing.assert_array_equal(env.state, clipped)
+    assert info["torque"] == env.params.max_torque
+    env.step(-3.0)  # a bare number is accepted too
+    assert env.unwrapped._last_torque == -env.params.max_torque
+
+
+@pytest.mark.parametrize("bad", [np.array([np.nan]), np.array([np.inf]), [-np.inf], np.zeros(2), "a", [[0.1]] * 2])
+def test_bad_actions_raise_and_leave_the_state_alone(bad):
+    env = SegwayEnv()
+    env.reset(seed=0)
+    before = env.state
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+    np.testing.assert_array_equal(env.state, before)
+
+
+def test_step_before_reset_raises():
+    with pytest.raises(gym.error.ResetNeeded):
+        SegwayEnv().step(np.zeros(1))
+
+
+@pytest.mark.parametrize(
+    "state",
+    [[0, 0, 0], [0, 0, 0, 0, 0], [0, np.nan, 0, 0], [np.inf, 0, 0, 0], ["a", 0, 0, 0], None,
+     [0, 0.6, 0, 0], [3.5, 0, 0, 0]],
+)
+def test_bad_start_states_raise(state):
+    env = SegwayEnv()
+    with pytest.raises(ValueError, match="state"):
+        env.reset(options={"state": state})
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [({"dt": 0}, "dt"), ({"dt": float("nan")}, "dt"), ({"substeps": 0}, "substeps"), ({"substeps": 1.5}, "substeps"),
+     ({"tilt_limit": -1}, "tilt_limit"), ({"track_limit": float("inf")}, "track_limit"),
+     ({"reset_noise": -0.1}, "reset_noise"), ({"reset_noise": [0.1, 0.1]}, "reset_noise"),
+     ({"reset_noise": float("nan")}, "reset_noise"), ({"tilt_weight": -1}, "tilt_weight"),
+     ({"torque_weight": float("nan")}, "torque_weight"), ({"max_cost": 0}, "max_cost"),
+     ({"alive_bonus": "x"}, "alive_bonus"), ({"params": {"body_mass": 0}}, "body_mass"),
+     ({"params": 3}, "params"), ({"render_mode": "ascii"}, "render_mode")],
+)
+def test_bad_constructor_arguments_raise_naming_the_argument(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        SegwayEnv(**kwargs)
+
+
+def test_unknown_keyword_is_a_type_error():
+    with pytest.raises(TypeError, match="tilt_wieght"):
+        SegwayEnv(tilt_wieght=1.0)
+
+
+def test_params_accepts_a_dict():
+    env = gym.make("Segway-v0", params={"body_mass": 80.0})
+    assert env.unwrapped.params.body_mass == 80.0
+
+
+def test_zero_torque_falls_and_terminates_inside_the_space():
+    env = gym.make("Segway-v0")
+    obs, _ = env.reset(seed=0)
+    steps = 0
+    while steps < 1000:
+        obs, reward, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        steps += 1
+        assert env.observation_space.contains(obs)
+        assert 0.0 <= reward <= 1.0
+        if terminated:
+            break
+    assert terminated and not truncated and steps < 200
+    assert abs(obs[1]) > env.unwrapped.task.tilt_limit
+
+
+def test_leaving_the_track_terminates():
+    env = SegwayEnv()
+    env.reset(options={"state": [2.99, 0.0, 3.0, 0.0]})
+    _, _, terminated, _, _ = env.step(np.zeros(1))
+    assert terminated
+
+
+def test_time_limit_truncates():
+    env = gym.make("Segway-v0", max_episode_steps=5)
+    env.reset(options={"state": [0, 0, 0, 0]})
+    for _ in range(5):
+        _, _, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+    assert truncated and not terminated
+
+
+def test_reset_noise_bounds_the_start():
+    env = SegwayEnv(reset_noise=[0.0, 0.2, 0.0, 0.5])
+    starts = np.array([env.reset(seed=s)[0] for s in range(200)])
+    assert np.all(starts[:, [0, 2]] == 0)
+    assert np.abs(starts[:, 1]).max() <= 0.2 and np.abs(starts[:, 3]).max() <= 0.5
+    assert np.abs(starts[:, 1]).max() > 0.15
+
+
+def test_render_rgb_array_draws_the_segway():
+    env = gym.make("Segway-v0", render_mode="rgb_array")
+    env.reset(options={"state": [0.0, 0.0, 0.0, 0.0]})
+    upright = env.render()
+    assert upright.shape == (400, 600, 3) and upright.dtype == np.uint8
+    assert (upright != 255).any()  # something was drawn on the white background
+    env.reset(options={"state": [0.5, 0.3, 0.0, 0.0]})
+    env.step(np.array([0.8], dtype=np.float32))
+    leaning = env.render()
+    assert (leaning != upright).any(axis=2).sum() > 1000
+    env.close()
+
+
+def test_rendering_without_pygame_raises_dependency_not_installed(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pygame", None)
+    env = SegwayEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(DependencyNotInstalled, match="pip install"):
+        env.render()
+
+
+def test_import_does_not_import_pygame():
+    code = ("import sys, segway_gym, gymnasium as gym; gym.make('Segway-v0').reset(seed=0); "
+            "print('pygame' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+        assert all(np.isfinite(v) for v in info.values())
+        assert env.observation_space.contains(obs), obs
+        observations.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.array(observations), np.array(rewards)
+
+
+actions_strategy = st.lists(
+    st.floats(-2.0, 2.0, allow_nan=False, width=32).map(lambda a: np.array([a], dtype=np.float32)),
+    min_size=1, max_size=150,
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(params=params_strategy, seed=st.integers(0, 2**31 - 1), actions=actions_strategy,
+       dt=st.sampled_from([0.005, 0.01, 0.02]))
+def test_property_finite_inside_the_space_and_reproducible(params, seed, actions, dt):
+    env = SegwayEnv(params=params, dt=dt)
+    first = rollout(env, seed, actions)
+    second = rollout(SegwayEnv(params=params, dt=dt), seed, actions)
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])
+
+
+@settings(max_examples=40, deadline=None)
+@given(state=st.tuples(st.floats(-3, 3), st.floats(-0.5, 0.5), st.floats(-5, 5), st.floats(-5, 5)),
+       actions=actions_strategy)
+def test_property_from_any_valid_start(state, actions):
+    env = SegwayEnv()
+    env.reset(options={"state": list(state)})
+    for action in actions:
+        obs, reward, terminated, _, _ = env.step(action)
+        assert env.observation_space.contains(obs), obs
+        assert 0.0 <= reward <= 1.0
+        if terminated:
+            break
+
+
+def test_version():
+    assert segway_gym.__version__

@@ -1,0 +1,205 @@
+"""The physics checked against references that do not share its code."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.integrate
+import sympy as sp
+
+from segway_gym import SegwayParams, physics
+
+RNG = np.random.default_rng(1234)
+
+
+def random_params(rng) -> SegwayParams:
+    return SegwayParams(
+        wheel_mass=rng.uniform(0.5, 20), wheel_radius=rng.uniform(0.05, 0.4),
+        wheel_inertia=rng.uniform(0.001, 1.0), body_mass=rng.uniform(1, 150),
+        body_length=rng.uniform(0.2, 2.0), body_inertia=rng.uniform(0.01, 30),
+        gravity=rng.uniform(5, 15), max_torque=rng.uniform(1, 300),
+    )
+
+
+@pytest.fixture(scope="module")
+def lagrange_model():
+    """M(q) and f(q, q_dot, u) derived from the seed's energies and forces with sympy.
+
+    Energies (1.5), (1.6), (1.10) with the bar mass m (the seed drops it there), (1.11);
+    generalised forces (1.19); Euler-Lagrange (1.3).
+    """
+    t = sp.symbols("t")
+    # The seed's own symbols, so the derivation reads like the document.
+    M, I, R, m, l, theta, g, u = sp.symbols("M I R m l theta g u", positive=True)  # noqa: E741
+    x, phi = sp.Function("x")(t), sp.Function("phi")(t)
+    x_dot, phi_dot = x.diff(t), phi.diff(t)
+    kinetic_wheel = sp.Rational(1, 2) * (M + I / R**2) * x_dot**2
+    kinetic_bar = (sp.Rational(1, 2) * m * (x_dot**2 + x_dot * phi_dot * l * sp.cos(phi) + phi_dot**2 * l**2 / 4)
+                   + sp.Rational(1, 2) * theta * phi_dot**2)
+    potential = m * g * l / 2 * sp.cos(phi)
+    lagrangian = kinetic_wheel + kinetic_bar - potential
+    forces = [u / R, -u]
+    equations = [
+        sp.diff(lagrangian.diff(q.diff(t)), t) - lagrangian.diff(q) - force
+        for q, force in zip([x, phi], forces, strict=True)
+    ]
+    xa, pa, xv, pv, xacc, pacc = sp.symbols("xa pa xv pv xacc pacc")
+    substitutions = {x.diff(t, 2): xacc, phi.diff(t, 2): pacc}
+    equations = [e.subs(substitutions).subs({x_dot: xv, phi_dot: pv}).subs({x: xa, phi: pa}) for e in equations]
+    mass = sp.Matrix(equations).jacobian([xacc, pacc])
+    forcing = -sp.Matrix(equations).subs({xacc: 0, pacc: 0})
+    symbols = (pa, pv, u, M, R, I, m, l, theta, g)
+    return sp.lambdify(symbols, sp.simplify(mass), "numpy"), sp.lambdify(symbols, sp.simplify(forcing), "numpy")
+
+
+def test_mass_matrix_and_forcing_match_the_symbolic_derivation(lagrange_model):
+    mass_fn, forcing_fn = lagrange_model
+    for _ in range(50):
+        p = random_params(RNG)
+        phi, phi_dot, torque = RNG.uniform(-3, 3), RNG.uniform(-10, 10), RNG.uniform(-300, 300)
+        args = (phi, phi_dot, torque, p.wheel_mass, p.wheel_radius, p.wheel_inertia,
+                p.body_mass, p.body_length, p.body_inertia, p.gravity)
+        expected_mass = np.array(mass_fn(*args), dtype=float)
+        expected_forcing = np.array(forcing_fn(*args), dtype=float).reshape(2)
+        m_xx, m_xphi, m_phiphi = physics.mass_matrix(phi, p)
+        np.testing.assert_allclose([[m_xx, m_xphi], [m_xphi, m_phiphi]], expected_mass, rtol=1e-12)
+        np.testing.assert_allclose(physics.forcing(phi, phi_dot, torque, p), expected_forcing, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            physics.accelerations(phi, phi_dot, torque, p),
+            np.linalg.solve(expected_mass, expected_forcing), rtol=1e-9, atol=1e-9,
+        )
+
+
+def test_float_and_array_paths_agree():
+    p = SegwayParams()
+    states = RNG.uniform(-1, 1, size=(4, 100))
+    torques = RNG.uniform(-200, 200, size=100)
+    batched = physics.rk4_step(tuple(states), torques, 0.01, p, np.sin, np.cos)
+    for i in range(100):
+        single = physics.rk4_step(tuple(float(v) for v in states[:, i]), float(torques[i]), 0.01, p)
+        np.testing.assert_allclose([b[i] for b in batched], single, rtol=0, atol=1e-12)
+
+
+def rollout(state, dt, steps, p, torque=0.0, substeps=1):
+    trajectory = [state]
+    for _ in range(steps):
+        state = physics.integrate(state, torque, dt, substeps, p)
+        trajectory.append(state)
+    return trajectory
+
+
+def test_energy_is_conserved_without_torque():
+    # Hanging below the axle, the body swings without falling for the full 10 s.
+    p = SegwayParams()
+    start = (0.0, math.pi - 0.8, 0.3, 0.5)
+    trajectory = rollout(start, 0.01, 1000, p)
+    energies = np.array([physics.mechanical_energy(s, p) for s in trajectory])
+    scale = np.abs(energies).max()
+    assert np.abs(energies - energies[0]).max() / scale < 1e-6
+    assert np.ptp([s[1] for s in trajectory]) > 1.0  # it really swung
+
+
+def test_energy_is_conserved_until_the_fall():
+    p = SegwayParams()
+    trajectory = rollout((0.0, 0.05, 0.0, 0.0), 0.01, 1000, p)
+    fall = next(i for i, s in enumerate(trajectory) if abs(s[1]) > 1.5)
+    energies = np.array([physics.mechanical_energy(s, p) for s in trajectory[:fall]])
+    assert np.abs(energies - energies[0]).max() / abs(energies[0]) < 1e-6
+
+
+def test_power_balance_with_torque():
+    """dE/dt along the exact vector field equals u·(x_dot/R - phi_dot) at random states."""
+    for _ in range(50):
+        p = random_params(RNG)
+        state = np.array([RNG.uniform(-1, 1), RNG.uniform(-1.5, 1.5), RNG.uniform(-3, 3), RNG.uniform(-3, 3)])
+        torque = RNG.uniform(-p.max_torque, p.max_torque)
+        derivative = np.array(physics.state_derivative(tuple(state), torque, p))
+        h = 1e-6
+        energy_rate = (physics.mechanical_energy(tuple(state + h * derivative), p)
+                       - physics.mechanical_energy(tuple(state - h * derivative), p)) / (2 * h)
+        power = physics.motor_power(tuple(state), torque, p)
+        assert energy_rate == pytest.approx(power, rel=1e-5, abs=1e-5 * (1 + abs(power)))
+
+
+def test_energy_change_over_a_trajectory_equals_the_work_done():
+    p = SegwayParams()
+    torque, dt, steps = 40.0, 0.001, 500
+    trajectory = rollout((0.0, 0.1, 0.0, 0.0), dt, steps, p, torque)
+    power = np.array([physics.motor_power(s, torque, p) for s in trajectory])
+    work = scipy.integrate.simpson(power, dx=dt)
+    change = physics.mechanical_energy(trajectory[-1], p) - physics.mechanical_energy(trajectory[0], p)
+    assert change == pytest.approx(work, rel=1e-6)
+
+
+def test_rk4_converges_at_fourth_order():
+    p = SegwayParams()
+    start, torque, duration = (0.0, 0.3, 0.5, -0.4), 25.0, 1.0
+
+    def rhs(_, y):
+        return physics.state_derivative(tuple(y), torque, p)
+
+    reference = scipy.integrate.solve_ivp(rhs, (0, duration), start, method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
+    errors = []
+    for steps in (25, 50, 100, 200):
+        end = rollout(start, duration / steps, steps, p, torque)[-1]
+        errors.append(np.linalg.norm(np.array(end) - reference))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((orders > 3.7) & (orders < 4.3)), orders
+
+
+def test_substeps_split_the_step():
+    p = SegwayParams()
+    state = (0.1, 0.2, -0.3, 0.4)
+    two = physics.integrate(state, 10.0, 0.02, 2, p)
+    manual = physics.rk4_step(physics.rk4_step(state, 10.0, 0.01, p), 10.0, 0.01, p)
+    assert two == manual
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_linearisation_has_one_unstable_eigenvalue_equal_to_the_analytic_value(seed):
+    p = SegwayParams() if seed == 0 else random_params(np.random.default_rng(seed))
+    a, b = physics.linearization(p)
+    eigenvalues = np.linalg.eigvals(a)
+    unstable = eigenvalues[eigenvalues.real > 1e-9]
+    assert len(unstable) == 1 and abs(unstable[0].imag) < 1e-12
+    # Independently: det(s²·M0 - diag(0, m g l/2)) = 0 for the nonzero roots.
+    m_xx = p.body_mass + p.wheel_mass + p.wheel_inertia / p.wheel_radius**2
+    m_phiphi = p.body_mass * p.body_length**2 / 4 + p.body_inertia
+    coupling = p.body_mass * p.body_length / 2
+    expected = math.sqrt(p.body_mass * p.gravity * p.body_length / 2 * m_xx / (m_xx * m_phiphi - coupling**2))
+    assert unstable[0].real == pytest.approx(expected, rel=1e-10)
+    assert physics.unstable_eigenvalue(p) == pytest.approx(expected, rel=1e-12)
+
+
+def test_linearisation_matches_finite_differences_of_the_dynamics():
+    p = SegwayParams()
+    a, b = physics.linearization(p)
+    h = 1e-6
+    numeric_a = np.zeros((4, 4))
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        numeric_a[:, j] = (np.array(physics.state_derivative(tuple(e), 0.0, p))
+                           - np.array(physics.state_derivative(tuple(-e), 0.0, p))) / (2 * h)
+    numeric_b = (np.array(physics.state_derivative((0.0,) * 4, h, p))
+                 - np.array(physics.state_derivative((0.0,) * 4, -h, p))) / (2 * h)
+    np.testing.assert_allclose(a, numeric_a, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(b[:, 0], numeric_b, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("field", list(SegwayParams.__dataclass_fields__))
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "1.0", None, True])
+def test_bad_params_raise_naming_the_field(field, bad):
+    with pytest.raises(ValueError, match=field):
+        SegwayParams(**{field: bad})
+
+
+def test_params_are_frozen_and_replace_validates():
+    p = SegwayParams()
+    with pytest.raises(AttributeError):
+        p.body_mass = 1.0
+    assert p.replace(body_mass=50).body_mass == 50.0
+    with pytest.raises(ValueError, match="wheel_radius"):
+        p.replace(wheel_radius=-1)
+    with pytest.raises(ValueError, match="unknown"):
+        p.replace(mass=1)
