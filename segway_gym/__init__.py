@@ -11,11 +11,12 @@ Importing this package registers ``Segway-v0``::
 from gymnasium.envs.registration import register, registry
 
 from segway_gym.envs.segway import SegwayEnv
+from segway_gym.envs.vector import SegwayVectorEnv
 from segway_gym.params import SegwayParams
 from segway_gym.reward import RewardWeights
 
 __version__ = "0.1.0"
-__all__ = ["SegwayEnv", "SegwayParams", "RewardWeights", "__version__"]
+__all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "RewardWeights", "__version__"]
 
 MAX_EPISODE_STEPS = 1000
 
@@ -23,5 +24,6 @@ if "Segway-v0" not in registry:
     register(
         id="Segway-v0",
         entry_point="segway_gym.envs.segway:SegwayEnv",
+        vector_entry_point="segway_gym.envs.vector:SegwayVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )

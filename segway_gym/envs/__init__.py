@@ -1,3 +1,4 @@
 from segway_gym.envs.segway import SegwayEnv
+from segway_gym.envs.vector import SegwayVectorEnv
 
-__all__ = ["SegwayEnv"]
+__all__ = ["SegwayEnv", "SegwayVectorEnv"]

@@ -1,0 +1,130 @@
+"""Paired, batched evaluation of policies on Segway-v0, and the metrics evaluate.py reports.
+
+A policy here is any callable from a (N, 4) float32 batch of observations to
+(N, 1) actions: the controllers of :mod:`segway_gym.controllers` or a wrapped
+SB3 model. All N episodes run at once in one :class:`SegwayVectorEnv`, from
+start states drawn from the seed, so every policy meets the same starts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from segway_gym import MAX_EPISODE_STEPS
+from segway_gym.envs.vector import SegwayVectorEnv
+from segway_gym.task import SegwayTask
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+SETTLING_BAND = 0.01
+"""rad: the tilt has settled once |phi| stays within this band (about 0.6°) to the episode's end."""
+
+METRICS = ("success_rate", "mean_return", "std_return", "mean_length", "mean_cost", "rms_tilt",
+           "rms_torque", "max_abs_x", "settling_time")
+
+
+@dataclass
+class Rollouts:
+    """Per-episode records of a batch: arrays (episodes, steps), NaN after each episode's end."""
+
+    dt: float
+    max_steps: int
+    x: np.ndarray
+    phi: np.ndarray
+    torque: np.ndarray  # N·m
+    reward: np.ndarray
+    cost: np.ndarray
+    lengths: np.ndarray  # steps until termination or the limit
+
+    @property
+    def returns(self) -> np.ndarray:
+        return np.nansum(self.reward, axis=1)
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.lengths >= self.max_steps
+
+
+def start_states(env_kwargs: dict, episodes: int, seed: int) -> np.ndarray:
+    """``episodes`` start states from the env's reset distribution, reproducible from ``seed``."""
+    return SegwayTask.from_kwargs(**env_kwargs).sample_start(np.random.default_rng(seed), episodes)
+
+
+def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int = MAX_EPISODE_STEPS,
+            progress: Callable[[int], None] | None = None) -> Rollouts:
+    """Run one episode from each start, all in one batch, recording until each ends."""
+    episodes = len(starts)
+    env = SegwayVectorEnv(num_envs=episodes, max_episode_steps=max_steps, **env_kwargs)
+    obs, _ = env.reset(options={"state": starts})
+    shape = (episodes, max_steps)
+    records = {name: np.full(shape, np.nan) for name in ("x", "phi", "torque", "reward", "cost")}
+    lengths = np.zeros(episodes, dtype=np.int64)
+    running = np.ones(episodes, dtype=bool)
+    for t in range(max_steps):
+        actions = np.asarray(policy(obs), dtype=np.float32).reshape(episodes, 1)
+        obs, reward, terminated, truncated, info = env.step(actions)
+        records["x"][running, t] = obs[running, 0]
+        records["phi"][running, t] = obs[running, 1]
+        records["torque"][running, t] = info["torque"][running]
+        records["reward"][running, t] = reward[running]
+        records["cost"][running, t] = info["cost"][running]
+        lengths[running] += 1
+        running &= ~(terminated | truncated)
+        if progress is not None:
+            progress(1)
+        if not running.any():
+            break
+    env.close()
+    return Rollouts(env.dt, max_steps, lengths=lengths, **records)
+
+
+def settling_times(rollouts: Rollouts, band: float = SETTLING_BAND) -> np.ndarray:
+    """Seconds until |phi| enters ``band`` for good; NaN for episodes that fall or never settle."""
+    outside = np.abs(rollouts.phi) > band
+    outside[np.isnan(rollouts.phi)] = False
+    ever_outside = outside.any(axis=1)
+    last_outside = np.where(ever_outside, rollouts.max_steps - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+    times = (last_outside + 1) * rollouts.dt
+    settled = rollouts.success & (last_outside < rollouts.max_steps - 1)
+    return np.where(settled, times, np.nan)
+
+
+def summarize(rollouts: Rollouts) -> dict[str, float]:
+    """The metrics of :data:`METRICS` over a batch of episodes."""
+    returns = rollouts.returns
+    settle = settling_times(rollouts)
+    return {
+        "success_rate": float(rollouts.success.mean()),
+        "mean_return": float(returns.mean()),
+        "std_return": float(returns.std()),
+        "mean_length": float(rollouts.lengths.mean()),
+        "mean_cost": float(np.nanmean(rollouts.cost)),  # per step, over every step taken
+        "rms_tilt": float(np.sqrt(np.nanmean(rollouts.phi**2))),
+        "rms_torque": float(np.sqrt(np.nanmean(rollouts.torque**2))),
+        "max_abs_x": float(np.nanmax(np.abs(rollouts.x))),
+        "settling_time": float(np.nanmean(settle)) if np.isfinite(settle).any() else float("nan"),
+    }
+
+
+def add_lqr_ratios(metrics: dict[str, float], lqr_metrics: dict[str, float]) -> dict[str, float]:
+    """Return and cost relative to LQR on the same starts (1.0 = as good as LQR)."""
+    return {
+        **metrics,
+        "return_ratio_to_lqr": metrics["mean_return"] / lqr_metrics["mean_return"],
+        "cost_ratio_to_lqr": metrics["mean_cost"] / lqr_metrics["mean_cost"],
+    }
+
+
+def region_of_attraction(policy: Policy, env_kwargs: dict, tilts: np.ndarray, tilt_rates: np.ndarray,
+                         max_steps: int = MAX_EPISODE_STEPS) -> np.ndarray:
+    """Success (bool, shape (len(tilt_rates), len(tilts))) from each (phi0, phi_dot0), x = x_dot = 0.
+
+    The whole grid is one batched run.
+    """
+    phi0, phi_dot0 = np.meshgrid(tilts, tilt_rates)
+    starts = np.zeros((phi0.size, 4))
+    starts[:, 1], starts[:, 3] = phi0.ravel(), phi_dot0.ravel()
+    return rollout(policy, env_kwargs, starts, max_steps).success.reshape(phi0.shape)

@@ -1,0 +1,17 @@
+# SAC on Segway-v0. Tuned with bench/bench_training.py; see README "Training".
+Segway-v0:
+  n_timesteps: 3.0e+4
+  n_envs: 1
+  policy: MlpPolicy
+  normalize: false
+  learning_rate: 1.0e-3
+  buffer_size: 100000
+  batch_size: 256
+  learning_starts: 1000
+  gamma: 0.99
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  policy_kwargs:
+    net_arch: [64, 64]

@@ -1,0 +1,71 @@
+"""matplotlib figures of evaluate.py: trajectories, returns and regions of attraction."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from segway_gym.evaluation import Rollouts  # noqa: E402
+
+
+def trajectories(rollouts: dict[str, Rollouts], episode: int, path: Path) -> None:
+    """phi(t), x(t) and u(t) of one episode (the same start) for every policy, on shared axes."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for name, r in rollouts.items():
+        t = np.arange(1, r.max_steps + 1) * r.dt
+        axes[0].plot(t, r.phi[episode], label=name)
+        axes[1].plot(t, r.x[episode], label=name)
+        axes[2].plot(t, r.torque[episode], label=name, linewidth=0.8)
+    axes[0].set_ylabel("tilt φ (rad)")
+    axes[1].set_ylabel("position x (m)")
+    axes[2].set_ylabel("torque u (N·m)")
+    axes[2].set_xlabel("time t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.axhline(0.0, color="black", linewidth=0.5)
+    axes[0].legend(loc="upper right", ncol=len(rollouts))
+    axes[0].set_title(f"Episode {episode}: every policy from the same start")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def returns(rollouts: dict[str, Rollouts], path: Path) -> None:
+    """The distribution of episode returns for each policy."""
+    names = list(rollouts)
+    fig, ax = plt.subplots(figsize=(1.8 * len(names) + 3, 4.5))
+    data = [rollouts[name].returns for name in names]
+    ax.boxplot(data, showfliers=True)
+    ax.set_xticks(range(1, len(names) + 1), names)
+    rng = np.random.default_rng(0)
+    for i, values in enumerate(data, start=1):
+        ax.scatter(i + rng.uniform(-0.15, 0.15, len(values)), values, s=8, alpha=0.5)
+    ax.set_ylabel("episode return")
+    ax.set_title(f"Returns over {len(data[0])} paired episodes (max {rollouts[names[0]].max_steps})")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def regions_of_attraction(maps: dict[str, np.ndarray], tilts: np.ndarray, tilt_rates: np.ndarray,
+                          path: Path) -> None:
+    """Success over the grid of initial (phi0, phi_dot0), one panel per policy."""
+    names = list(maps)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.2), squeeze=False, sharey=True)
+    extent = (tilts[0], tilts[-1], tilt_rates[0], tilt_rates[-1])
+    for ax, name in zip(axes[0], names, strict=True):
+        ax.imshow(maps[name], origin="lower", extent=extent, aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
+                  interpolation="nearest")
+        ax.set_title(f"{name}: {maps[name].mean():.0%} of the grid balanced")
+        ax.set_xlabel("initial tilt φ₀ (rad)")
+    axes[0][0].set_ylabel("initial tilt rate φ̇₀ (rad/s)")
+    fig.suptitle("Region of attraction (green: balanced to the time limit, red: fell), x₀ = ẋ₀ = 0")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

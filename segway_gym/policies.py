@@ -1,0 +1,120 @@
+"""Policies by name or path, as evaluate.py's command line names them.
+
+* ``lqr``, ``pid`` (the PD controller: a PID without integral action), ``zero``, ``random``;
+* the path of an SB3 ``.zip`` written by train.py. Its algorithm comes from the
+  run folder's ``config.yml`` (or ``algo=``), its VecNormalize statistics from
+  the same folder when there are any.
+
+SB3 ``.zip`` files hold pickled Python objects: loading an untrusted one can run
+arbitrary code. Load only models you trust.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from segway_gym import controllers, runs
+from segway_gym.evaluation import Policy
+from segway_gym.task import SegwayTask
+
+BASELINES = ("lqr", "pid", "zero", "random")
+ALGORITHMS = ("ppo", "sac", "td3", "a2c")
+
+
+class PolicyError(Exception):
+    """An expected mistake in a policy argument; its message is one line for the user."""
+
+
+def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
+    task = SegwayTask.from_kwargs(**env_kwargs)
+    if name == "lqr":
+        return controllers.lqr(task)
+    if name == "pid":
+        return controllers.pd(task)
+    if name == "zero":
+        return controllers.ZeroPolicy()
+    if name == "random":
+        return controllers.RandomPolicy(seed)
+    raise PolicyError(f"unknown policy {name!r}: use one of {', '.join(BASELINES)} or the path of an SB3 .zip")
+
+
+def algorithm_class(algo: str):
+    import stable_baselines3
+
+    if algo.lower() not in ALGORITHMS:
+        raise PolicyError(f"unknown algorithm {algo!r}: use one of {', '.join(ALGORITHMS)}")
+    return getattr(stable_baselines3, algo.upper())
+
+
+class SB3Policy:
+    """A loaded SB3 model as a batch policy: VecNormalize'd observations, deterministic actions."""
+
+    def __init__(self, model, obs_normalizer=None):
+        self.model = model
+        self.obs_normalizer = obs_normalizer
+
+    def __call__(self, observation) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.obs_normalizer is not None:
+            obs = self.obs_normalizer.normalize_obs(obs)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.clip(action, -1.0, 1.0)
+
+
+def model_settings(path: Path, algo: str | None) -> tuple[str, dict]:
+    """The algorithm and saved env kwargs of a model in a run folder."""
+    config = runs.load_config(path.parent) or {}
+    algo = algo or config.get("algo")
+    if not algo:
+        raise PolicyError(f"{path}: no {runs.CONFIG} beside it names the algorithm; pass --algo")
+    return str(algo), dict(config.get("env_kwargs") or {})
+
+
+def check_model_file(path: str | Path) -> Path:
+    """``path`` if it is a readable SB3 zip, else PolicyError (nothing is unpickled here)."""
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyError(f"{path}: no such model file")
+    if not zipfile.is_zipfile(path):
+        raise PolicyError(f"{path}: not an SB3 model (not a zip file)")
+    with zipfile.ZipFile(path) as archive:
+        if "data" not in archive.namelist():
+            raise PolicyError(f"{path}: not an SB3 model (no 'data' entry in the zip)")
+    return path
+
+
+def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> SB3Policy:
+    """Load an SB3 model (and its VecNormalize statistics) and check its spaces against the env."""
+    path = check_model_file(path)
+    algo, _ = model_settings(path, algo)
+    cls = algorithm_class(algo)
+    try:
+        model = cls.load(path, device="cpu")
+    except Exception as error:  # SB3 raises many kinds for a damaged or foreign file
+        raise PolicyError(
+            f"{path}: cannot be loaded as a {algo.upper()} model ({type(error).__name__}: {error})") from None
+
+    from segway_gym.sb3 import SegwaySB3VecEnv
+
+    probe = SegwaySB3VecEnv(num_envs=1, **env_kwargs)
+    if model.observation_space.shape != probe.observation_space.shape:
+        raise PolicyError(f"{path}: the model observes shape {model.observation_space.shape}, "
+                          f"Segway-v0 gives {probe.observation_space.shape}")
+    if model.action_space.shape != probe.action_space.shape:
+        raise PolicyError(f"{path}: the model acts with shape {model.action_space.shape}, "
+                          f"Segway-v0 takes {probe.action_space.shape}")
+    normalizer = None
+    stats = runs.vecnormalize_for(path)
+    if stats is not None:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        try:
+            normalizer = VecNormalize.load(str(stats), probe)
+        except Exception as error:
+            raise PolicyError(f"{stats}: cannot be loaded as VecNormalize statistics ({error})") from None
+        normalizer.training = False
+        normalizer.norm_reward = False
+    return SB3Policy(model, normalizer)

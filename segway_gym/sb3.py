@@ -1,0 +1,88 @@
+"""An SB3 VecEnv over SegwayVectorEnv: many envs at the cost of one, no subprocesses.
+
+Needs stable-baselines3 (``pip install "segway-gym[train]"``)::
+
+    from segway_gym.sb3 import SegwaySB3VecEnv
+    venv = SegwaySB3VecEnv(num_envs=16, seed=0)
+    model = stable_baselines3.PPO("MlpPolicy", venv)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from segway_gym.envs.vector import SegwayVectorEnv
+
+
+class SegwaySB3VecEnv(VecEnv):
+    """SB3's VecEnv semantics over one :class:`SegwayVectorEnv`.
+
+    SB3 resets an env in the same step that ends it: the returned observation
+    is the new start, ``infos[i]["terminal_observation"]`` the last one, and
+    ``infos[i]["TimeLimit.truncated"]`` says the end was the time limit. The
+    vector env's partial ``reset_mask`` reset gives exactly that. ``seed(s)``
+    takes effect at the next ``reset()``, as for SB3's own VecEnvs.
+    """
+
+    def __init__(self, num_envs: int = 1, seed: int | None = None, **env_kwargs: Any):
+        self.venv = SegwayVectorEnv(num_envs=num_envs, **env_kwargs)
+        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self.render_mode = self.venv.render_mode
+        self._seed = seed
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        obs, _ = self.venv.reset(seed=self._seed)
+        self._seed = None  # a seed applies once; later resets continue the stream
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        done = terminated | truncated
+        infos: list[dict[str, Any]] = [
+            {key: float(values[i]) for key, values in info.items()} for i in range(self.num_envs)
+        ]
+        if done.any():
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            obs, _ = self.venv.reset(options={"reset_mask": done})
+        return obs, reward.astype(np.float32), done, infos
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        self._seed = seed
+        return [seed] * self.num_envs
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def render(self, mode: str | None = None):
+        return self.venv.render()
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        frame = self.venv.render()
+        return [frame] + [None] * (self.num_envs - 1)
+
+    # Every env in the batch shares one configuration, so attributes are the batch's.
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self.venv, attr_name)
+        return [value] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(f"SegwaySB3VecEnv cannot set {attr_name!r}: its envs share one configuration")
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))

@@ -1,0 +1,90 @@
+"""Baselines: LQR from the same dynamics and reward, PD, zero and random."""
+
+import numpy as np
+import pytest
+
+from segway_gym import controllers, evaluation, physics
+from segway_gym.task import SegwayTask
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"dt": 0.02}, {"tilt_weight": 1.0, "torque_weight": 1.0},
+                                    {"params": {"body_mass": 40.0, "body_length": 1.0}}])
+def test_lqr_closed_loop_is_stable(kwargs):
+    task = SegwayTask.from_kwargs(**kwargs)
+    design = controllers.lqr_design(task)
+    assert np.all(np.abs(design.closed_loop_eigenvalues) < 1.0)
+    # The continuous-time closed loop with the same gain is stable too.
+    continuous = design.a - design.b @ design.gain.reshape(1, 4)
+    assert np.all(np.linalg.eigvals(continuous).real < 0)
+
+
+def test_lqr_discretisation_matches_the_nonlinear_step_near_upright():
+    task = SegwayTask()
+    design = controllers.lqr_design(task)
+    state, action = np.array([0.01, 1e-4, -1e-3, 2e-4]), 0.002
+    nonlinear = physics.integrate(tuple(state), action * task.params.max_torque, task.dt, 1, task.params)
+    linear = design.ad @ state + design.bd[:, 0] * action
+    np.testing.assert_allclose(nonlinear, linear, atol=1e-8)
+
+
+def test_lqr_weights_come_from_the_reward():
+    task = SegwayTask.from_kwargs(tilt_weight=3.0, tilt_rate_weight=0.2, position_weight=0.4,
+                                  velocity_weight=0.5, torque_weight=0.6)
+    design = controllers.lqr_design(task)
+    np.testing.assert_array_equal(np.diag(design.q), [0.4, 3.0, 0.5, 0.2])
+    assert design.r[0, 0] == 0.6
+
+
+def test_lqr_minimises_the_reward_cost_among_nearby_gains():
+    task = SegwayTask()
+    starts = evaluation.start_states({}, 20, 5) * 0.2  # small starts: no saturation, the linear regime
+    best = evaluation.summarize(evaluation.rollout(controllers.lqr(task), {}, starts))["mean_cost"]
+    gain = controllers.lqr_design(task).gain
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        perturbed = controllers.LinearStateFeedback(gain * (1 + 0.2 * rng.standard_normal(4)))
+        cost = evaluation.summarize(evaluation.rollout(perturbed, {}, starts))["mean_cost"]
+        assert cost > best
+
+
+def test_lqr_balances_every_default_start_and_zero_balances_none():
+    starts = evaluation.start_states({}, 200, 0)
+    lqr = evaluation.rollout(controllers.lqr(), {}, starts)
+    zero = evaluation.rollout(controllers.ZeroPolicy(), {}, starts)
+    assert lqr.success.all()
+    assert not zero.success.any()
+
+
+def test_lqr_region_of_attraction_contains_the_documented_neighbourhood():
+    # Documented in the README: LQR catches every start with |phi0| <= 0.3 rad and |phi_dot0| <= 0.5 rad/s.
+    tilts, rates = np.linspace(-0.3, 0.3, 13), np.linspace(-0.5, 0.5, 11)
+    assert evaluation.region_of_attraction(controllers.lqr(), {}, tilts, rates).all()
+    # ...but not everything: far out it falls, so the map is informative.
+    far = evaluation.region_of_attraction(controllers.lqr(), {}, np.array([0.45]), np.array([2.5]))
+    assert not far.any()
+
+
+def test_controllers_serve_single_observations_and_batches():
+    obs = np.array([0.1, 0.05, 0.0, -0.1], dtype=np.float32)
+    batch = np.stack([obs, -obs, obs * 10])
+    for policy in (controllers.lqr(), controllers.pd(), controllers.ZeroPolicy(), controllers.RandomPolicy(0)):
+        single = policy(obs)
+        assert single.shape == (1,) and single.dtype == np.float32
+        many = policy(batch)
+        assert many.shape == (3, 1) and np.all(np.abs(many) <= 1.0)
+    lqr = controllers.lqr()
+    np.testing.assert_array_equal(lqr(batch)[0], lqr(obs))
+    assert lqr(obs * 100)[0] in (-1.0, 1.0)  # saturated at the motor limit
+    with pytest.raises(ValueError, match="observation"):
+        lqr(np.zeros(3))
+
+
+def test_pd_balances_the_default_starts():
+    starts = evaluation.start_states({}, 50, 1)
+    assert evaluation.rollout(controllers.pd(), {}, starts).success.all()
+
+
+def test_random_policy_is_reproducible():
+    a = controllers.RandomPolicy(3)(np.zeros((5, 4)))
+    b = controllers.RandomPolicy(3)(np.zeros((5, 4)))
+    np.testing.assert_array_equal(a, b)

@@ -1,0 +1,96 @@
+"""evaluate.py end to end, its metrics and its errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from segway_gym import evaluation
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_evaluate(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *args], capture_output=True, text=True,
+                          cwd=cwd, env={"SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
+
+
+def test_end_to_end_writes_every_file_with_the_schema(tmp_path):
+    out = tmp_path / "results"
+    result = run_evaluate("lqr", "zero", "--episodes", "20", "--out", str(out), "--roa-grid", "11")
+    assert result.returncode == 0, result.stderr
+    assert "lqr" in result.stdout and "success" in result.stdout
+    for name in ("results.json", "results.csv", "results.md", "trajectories.png", "returns.png",
+                 "region_of_attraction.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    data = json.loads((out / "results.json").read_text())
+    assert data["env_id"] == "Segway-v0" and data["episodes"] == 20 and data["seed"] == 0
+    assert isinstance(data["env_kwargs"], dict)
+    assert set(data["policies"]) == {"lqr", "zero"}
+    for metrics in data["policies"].values():
+        assert set(evaluation.METRICS) <= set(metrics)
+        assert 0.0 <= metrics["success_rate"] <= 1.0
+    assert data["policies"]["lqr"]["success_rate"] == 1.0
+    assert data["policies"]["zero"]["success_rate"] == 0.0
+    assert (out / "results.csv").read_text().splitlines()[0].startswith("policy,success_rate")
+
+
+def test_same_seed_same_results(tmp_path):
+    first = run_evaluate("random", "--episodes", "5", "--out", str(tmp_path / "a"), "--no-plots")
+    second = run_evaluate("random", "--episodes", "5", "--out", str(tmp_path / "b"), "--no-plots")
+    assert first.returncode == second.returncode == 0
+    a = json.loads((tmp_path / "a" / "results.json").read_text())
+    b = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert a == b
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(["nonsense"], "unknown policy 'nonsense'"),
+     (["missing/model.zip"], "no such model file"),
+     (["lqr", "--env-kwargs", "dt:-1"], "dt must be"),
+     (["lqr", "--env-kwargs", "tilt_wieght:1"], "tilt_wieght")],
+)
+def test_expected_mistakes_get_one_line_and_no_traceback(args, message):
+    result = run_evaluate(*args)
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_corrupt_and_foreign_zips_are_rejected(tmp_path):
+    import zipfile
+
+    corrupt = tmp_path / "corrupt.zip"
+    corrupt.write_bytes(b"not a zip at all")
+    foreign = tmp_path / "foreign.zip"
+    with zipfile.ZipFile(foreign, "w") as archive:
+        archive.writestr("hello.txt", "hi")
+    for path, message in ((corrupt, "not a zip file"), (foreign, "no 'data' entry")):
+        result = run_evaluate(str(path), "--algo", "ppo")
+        assert result.returncode != 0 and message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_model_with_mismatched_spaces_is_rejected(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=64, batch_size=64)
+    model.save(tmp_path / "pendulum.zip")
+    result = run_evaluate(str(tmp_path / "pendulum.zip"), "--algo", "ppo")
+    assert result.returncode != 0
+    assert "observes shape (3,)" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_settling_time_and_metrics_on_a_known_trajectory():
+    r = evaluation.Rollouts(dt=0.01, max_steps=5, x=np.array([[0.0, 1.0, -2.0, 0.5, 0.0]]),
+                            phi=np.array([[0.2, 0.05, 0.005, 0.0, 0.0]]), torque=np.full((1, 5), 3.0),
+                            reward=np.full((1, 5), 0.5), cost=np.full((1, 5), 0.25), lengths=np.array([5]))
+    assert evaluation.settling_times(r)[0] == pytest.approx(0.02)
+    m = evaluation.summarize(r)
+    assert m["success_rate"] == 1.0 and m["mean_return"] == 2.5 and m["max_abs_x"] == 2.0
+    assert m["rms_torque"] == pytest.approx(3.0) and m["mean_cost"] == 0.25

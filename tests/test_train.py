@@ -1,0 +1,148 @@
+"""train.py with short budgets: the run folder, evaluate.py reading it, resume, signals, errors."""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+ENV = {"SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"}
+FAST = ["--eval-freq", "1000", "--eval-episodes", "3", "--no-progress"]
+
+
+def run(script, *args, timeout=240):
+    return subprocess.run([sys.executable, str(ROOT / script), *args], capture_output=True, text=True,
+                          cwd=ROOT, env=ENV, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "ppo"
+    result = run("train.py", "--algo", "ppo", "--timesteps", "2048", "--n-envs", "4", "--out", str(out),
+                 "--set", "n_steps:256", "batch_size:256", "checkpoint_freq:1024", *FAST)
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "a2c"])
+def test_other_algorithms_train_and_write_the_run_folder(algo, tmp_path):
+    out = tmp_path / algo
+    extra = ["--set", "learning_starts:200"] if algo in ("sac", "td3") else []
+    result = run("train.py", "--algo", algo, "--timesteps", "1200", "--out", str(out), *extra, *FAST)
+    assert result.returncode == 0, result.stderr
+    for name in ("config.yml", "model.zip", "best_model.zip", "evaluations.csv"):
+        assert (out / name).is_file(), name
+
+
+def test_ppo_run_folder_is_complete(ppo_run):
+    out, result = ppo_run
+    for name in ("config.yml", "model.zip", "best_model.zip", "vecnormalize.pkl", "best_model_vecnormalize.pkl",
+                 "evaluations.csv"):
+        assert (out / name).is_file(), name
+    assert list((out / "monitor").glob("*.csv"))
+    assert list((out / "tensorboard").rglob("events.out.tfevents.*"))
+    assert list((out / "checkpoints").glob("checkpoint_*_steps.zip"))
+    assert "run folder" in result.stdout and "lqr" in result.stdout
+    header = (out / "evaluations.csv").read_text().splitlines()[0].split(",")
+    assert {"timesteps", "success_rate", "return_ratio_to_lqr", "cost_ratio_to_lqr"} <= set(header)
+
+
+def test_saved_config_reproduces_the_settings(ppo_run):
+    out, _ = ppo_run
+    config = yaml.safe_load((out / "config.yml").read_text())
+    assert config["algo"] == "ppo" and config["env_id"] == "Segway-v0" and config["seed"] == 0
+    hp = config["hyperparams"]
+    assert hp["n_timesteps"] == 2048 and hp["n_envs"] == 4 and hp["n_steps"] == 256
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "model.zip", device="cpu")
+    assert model.n_steps == 256 and model.n_envs == 4 and model.gamma == hp["gamma"]
+    assert model.num_timesteps >= 2048
+
+
+def test_evaluate_reads_the_model_back(ppo_run, tmp_path):
+    out, _ = ppo_run
+    result = run("evaluate.py", str(out / "best_model.zip"), "--episodes", "3", "--out", str(tmp_path / "e"),
+                 "--no-plots")
+    assert result.returncode == 0, result.stderr
+    import json
+
+    data = json.loads((tmp_path / "e" / "results.json").read_text())
+    assert "return_ratio_to_lqr" in data["policies"]["best_model"]
+
+
+def test_resume_continues_the_step_count(ppo_run):
+    out, _ = ppo_run
+    result = run("train.py", "--resume", str(out), "--timesteps", "3072", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    from stable_baselines3 import PPO
+
+    assert PPO.load(out / "model.zip", device="cpu").num_timesteps >= 3072
+    steps = sorted(int(p.stem.split("_")[1]) for p in (out / "checkpoints").glob("checkpoint_*_steps.zip"))
+    assert steps[-1] >= 3072
+
+
+def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
+    out = tmp_path / "interrupted"
+    process = subprocess.Popen([sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--timesteps", "10000000",
+                                "--out", str(out), "--n-envs", "4", "--set", "n_steps:64", "batch_size:256",
+                                "--no-progress", "--eval-freq", "1000000"],
+                               cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list((out / "tensorboard").rglob("events.out.tfevents.*")) and time.time() < deadline:
+        time.sleep(0.5)
+    time.sleep(2.0)
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 0, stderr
+    assert "stopped by signal" in stdout
+    checkpoints = list((out / "checkpoints").glob("checkpoint_*_steps.zip"))
+    assert checkpoints and not list((out / "checkpoints").glob(".*.tmp"))
+    from stable_baselines3 import PPO
+
+    model = PPO.load(checkpoints[0], device="cpu")
+    assert model.num_timesteps > 0
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(["--algo", "dqn"], "invalid choice"),
+     (["--algo", "ppo", "--env", "NoSuchEnv-v9"], "unknown env id"),
+     (["--algo", "ppo", "--hyperparams", "{bad}"], "no such hyperparameter file"),
+     (["--algo", "ppo", "--set", "not_a_hyperparameter:1"], "does not take"),
+     (["--algo", "ppo", "--out", "/proc/segway_run"], "cannot write"),
+     (["--resume", "/nonexistent_run"], "no config.yml")],
+)
+def test_bad_arguments_get_clear_errors(args, message, tmp_path):
+    args = [a.replace("{bad}", str(tmp_path / "missing.yml")) for a in args]
+    result = run("train.py", *args, "--timesteps", "100")
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_bad_yaml_is_a_clear_error(tmp_path):
+    broken = tmp_path / "broken.yml"
+    broken.write_text("Segway-v0: [unclosed\n")
+    result = run("train.py", "--algo", "ppo", "--hyperparams", str(broken))
+    assert result.returncode != 0 and "not valid YAML" in result.stderr and "Traceback" not in result.stderr
+    other = tmp_path / "other.yml"
+    other.write_text("CartPole-v1: {n_timesteps: 10}\n")
+    result = run("train.py", "--algo", "ppo", "--hyperparams", str(other))
+    assert result.returncode != 0 and "no hyperparameters for 'Segway-v0'" in result.stderr
+
+
+def test_linear_schedule_and_policy_kwargs_are_built():
+    from segway_gym.training import algorithm_kwargs
+
+    kwargs = algorithm_kwargs({"learning_rate": "lin_1e-3", "n_timesteps": 5, "normalize": True,
+                               "policy_kwargs": {"activation_fn": "tanh", "net_arch": [8]}}, "ppo")
+    assert kwargs["learning_rate"](1.0) == pytest.approx(1e-3) and kwargs["learning_rate"](0.5) == pytest.approx(5e-4)
+    import torch
+
+    assert kwargs["policy_kwargs"]["activation_fn"] is torch.nn.Tanh
+    assert "n_timesteps" not in kwargs and "normalize" not in kwargs
