@@ -1,11 +1,11 @@
-# make demo: set up .venv (if missing) and run the main job.
+# make demo: set up .venv (if missing), train PPO and evaluate it against LQR (the main job).
 # make test: set up .venv (if missing) and run the test suite.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench bench-training clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -15,8 +15,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+RUN ?= runs/demo
+
+# The main job: train PPO with the tuned config, evaluate it against LQR and the baselines.
 demo: $(STAMP)
-	SDL_VIDEODRIVER=dummy $(PY) examples/render_rollout.py --out segway_rollout.png
+	$(PY) train.py --algo ppo --out $(RUN)
+	SDL_VIDEODRIVER=dummy $(PY) evaluate.py $(RUN)/best_model.zip lqr pid zero --episodes 100 --out $(RUN)/eval
+	@echo "Done. Run folder: $(RUN)/   Tables and plots: $(RUN)/eval/ (results.md, trajectories.png, returns.png, region_of_attraction.png)"
 
 test: $(STAMP)
 	$(PY) -m ruff check .
@@ -27,6 +32,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_single_env.py
+	$(PY) bench/bench_vector.py
+	$(PY) bench/soak_vector.py
+
+bench-training: $(STAMP)
+	$(PY) bench/bench_training.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis

@@ -162,3 +162,14 @@ def test_sb3_vecenv_under_vecnormalize_and_vecmonitor_trains_ppo():
     model.learn(1024)
     assert model.num_timesteps >= 1024
     assert len(model.ep_info_buffer) > 0  # VecMonitor saw finished episodes
+
+
+def test_tiny_soak_keeps_rss_flat():
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("soak", Path(__file__).parent.parent / "bench" / "soak_vector.py")
+    soak = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(soak)
+    readings = soak.soak(env_steps=400 * 256, num_envs=256, samples=8)
+    assert max(readings[2:]) - readings[2] < 2.0  # MiB, after warm-up allocations

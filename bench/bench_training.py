@@ -1,0 +1,97 @@
+"""Train each algorithm over several seeds, then score the best models against LQR.
+
+    python bench/bench_training.py [--algos ppo sac] [--seeds 0 1 2] [--out bench_results/training]
+
+For each run: the env steps and wall time until the periodic evaluation (20
+fixed-seed episodes) first meets the bar (100% success, return >= 0.99 x LQR,
+cost per step <= 1.5 x LQR), and the final ratios of best_model.zip to LQR on
+100 fixed-seed episodes (evaluate.py). Writes training.md (the table) and
+learning_curves.png (return against steps, mean and min-max band over seeds,
+with LQR's return).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def meets_bar(row: dict) -> bool:
+    return (float(row["success_rate"]) == 1.0 and float(row["return_ratio_to_lqr"]) >= 0.99
+            and float(row["cost_ratio_to_lqr"]) <= 1.5)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--out", type=Path, default=Path("bench_results/training"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows, curves, lqr_return = [], {}, None
+    for algo in args.algos:
+        for seed in args.seeds:
+            run_dir = args.out / f"{algo}_seed{seed}"
+            subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", algo, "--seed", str(seed),
+                            "--out", str(run_dir), "--no-progress"], check=True)
+            with open(run_dir / "evaluations.csv") as handle:
+                history = list(csv.DictReader(handle))
+            steps = np.array([float(r["timesteps"]) for r in history])
+            returns = np.array([float(r["mean_return"]) for r in history])
+            curves.setdefault(algo, []).append((steps, returns))
+            first = next((r for r in history if meets_bar(r)), None)
+            subprocess.run([sys.executable, str(ROOT / "evaluate.py"), str(run_dir / "best_model.zip"), "lqr",
+                            "--episodes", "100", "--seed", "0", "--out", str(run_dir / "eval"), "--no-plots"],
+                           check=True)
+            results = json.loads((run_dir / "eval" / "results.json").read_text())
+            best = results["policies"]["best_model"]
+            lqr_return = results["policies"]["lqr"]["mean_return"]
+            rows.append({
+                "algo": algo, "seed": seed,
+                "steps_to_bar": int(first["timesteps"]) if first else None,
+                "wall_s_to_bar": float(first["wall_time_s"]) if first else None,
+                "success_rate": best["success_rate"], "return_ratio": best["return_ratio_to_lqr"],
+                "cost_ratio": best["cost_ratio_to_lqr"],
+            })
+    lines = ["| algo | seed | steps to bar | wall s to bar | success (100 ep) | return / LQR | cost / LQR |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        reached = (f"{r['steps_to_bar']:,}", f"{r['wall_s_to_bar']:.0f}") if r["steps_to_bar"] else ("not reached",) * 2
+        lines.append(f"| {r['algo']} | {r['seed']} | {reached[0]} | {reached[1]} | {r['success_rate']:.0%} | "
+                     f"{r['return_ratio']:.4f} | {r['cost_ratio']:.2f} |")
+    table = "\n".join(lines)
+    (args.out / "training.md").write_text(table + "\n")
+    print(table)
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4.2), squeeze=False)
+    for ax, (algo, runs) in zip(axes[0], curves.items(), strict=True):
+        grid = np.linspace(0, min(steps[-1] for steps, _ in runs), 100)
+        values = np.array([np.interp(grid, steps, returns) for steps, returns in runs])
+        ax.fill_between(grid, values.min(axis=0), values.max(axis=0), alpha=0.25,
+                        label=f"min–max over {len(runs)} seeds")
+        ax.plot(grid, values.mean(axis=0), label=f"{algo.upper()} mean")
+        ax.axhline(lqr_return, color="black", linestyle="--", label="LQR")
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("evaluation return (20 fixed-seed episodes)")
+        ax.set_title(f"{algo.upper()} on Segway-v0")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(args.out / "learning_curves.png", dpi=110)
+    print(f"wrote {args.out / 'training.md'} and {args.out / 'learning_curves.png'}")
+
+
+if __name__ == "__main__":
+    main()
