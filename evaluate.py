@@ -85,14 +85,15 @@ def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed:
     from segway_gym.task import SegwayTask
 
     SegwayTask.from_kwargs(**env_kwargs)  # validate once, before anything runs
-    resolved = {}
+    resolved, model_names = {}, set()
     for spec in specs:
         name = policy_name(spec, set(resolved))
         if spec in model_specs:
             resolved[name] = policies.load_model(spec, env_kwargs, algo)
+            model_names.add(name)
         else:
             resolved[name] = policies.baseline(spec, env_kwargs, seed)
-    return env_kwargs, resolved, {policy_name(s, set()) for s in model_specs}
+    return env_kwargs, resolved, model_names
 
 
 def evaluate(args) -> dict:
@@ -138,7 +139,7 @@ def evaluate(args) -> dict:
 COLUMNS = [
     ("success_rate", "success", "{:.0%}"), ("mean_return", "return", "{:.2f}"), ("std_return", "± std", "{:.2f}"),
     ("mean_length", "length", "{:.0f}"), ("mean_cost", "cost/step", "{:.5f}"), ("rms_tilt", "RMS φ (rad)", "{:.4f}"),
-    ("rms_torque", "RMS u (N·m)", "{:.2f}"), ("max_abs_x", "max |x| (m)", "{:.3f}"),
+    ("rms_torque", "RMS u (N·m)", "{:.2f}"), ("max_abs_x", "max abs x (m)", "{:.3f}"),
     ("settling_time", "settle (s)", "{:.2f}"), ("return_ratio_to_lqr", "return/LQR", "{:.4f}"),
     ("cost_ratio_to_lqr", "cost/LQR", "{:.3f}"),
 ]
