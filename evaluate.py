@@ -24,22 +24,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
 
 ENV_ID = "Segway-v0"
-
-
-def parse_env_kwargs(items: list[str]) -> dict:
-    """``key:value`` pairs (values parsed as YAML), as RL Zoo's --env-kwargs."""
-    kwargs = {}
-    for item in items:
-        key, sep, value = item.partition(":")
-        if not sep or not key:
-            raise ValueError(f"--env-kwargs takes key:value pairs, got {item!r}")
-        kwargs[key] = yaml.safe_load(value)
-    return kwargs
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,8 +88,9 @@ def evaluate(args) -> dict:
     from tqdm import tqdm
 
     from segway_gym import MAX_EPISODE_STEPS, evaluation, policies
+    from segway_gym.training import parse_overrides
 
-    env_kwargs, resolved, model_names = resolve_policies(args.policies, parse_env_kwargs(args.env_kwargs),
+    env_kwargs, resolved, model_names = resolve_policies(args.policies, parse_overrides(args.env_kwargs),
                                                          args.algo, args.seed)
     starts = evaluation.start_states(env_kwargs, args.episodes, args.seed)
     to_run = dict(resolved)

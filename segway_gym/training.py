@@ -37,7 +37,7 @@ SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eva
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
 
-class ConfigError(Exception):
+class ConfigError(ValueError):
     """A bad hyperparameter file or setting; the message is one line for the user."""
 
 
@@ -61,7 +61,7 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """``key:value`` pairs (values as YAML) for --env-kwargs and --hyperparams overrides."""
+    """``key:value`` pairs (values as YAML), as RL Zoo's --env-kwargs; train.py's --set too."""
     result = {}
     for item in items:
         key, sep, value = item.partition(":")
