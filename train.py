@@ -187,15 +187,17 @@ def summary(config, run_dir: Path, final: dict, callback, seconds: float) -> Non
                         f"({seconds:.0f} s): {len(callback.starts)} fixed-seed episodes")
     for column in ("policy", "success", "return", "cost/step", "return/LQR", "cost/LQR"):
         table.add_column(column, justify="right")
-    table.add_row(config["algo"], f"{final['success_rate']:.0%}", f"{final['mean_return']:.2f}",
-                  f"{final['mean_cost']:.5f}", f"{final['return_ratio_to_lqr']:.4f}",
-                  f"{final['cost_ratio_to_lqr']:.3f}")
+    best = max(callback.history, key=lambda row: (row["success_rate"], row["mean_return"]))
+    rows = ((f"{config['algo']} final", final), (f"{config['algo']} best ({best['timesteps']} steps)", best))
+    for label, row in rows:
+        table.add_row(label, f"{row['success_rate']:.0%}", f"{row['mean_return']:.2f}", f"{row['mean_cost']:.5f}",
+                      f"{row['return_ratio_to_lqr']:.4f}", f"{row['cost_ratio_to_lqr']:.3f}")
     table.add_row("lqr", f"{callback.lqr['success_rate']:.0%}", f"{callback.lqr['mean_return']:.2f}",
                   f"{callback.lqr['mean_cost']:.5f}", "1", "1")
     console = Console(width=120)
     console.print(table)
-    console.print(f"run folder: {run_dir}/  (model.zip, best_model.zip, config.yml, evaluations.csv, "
-                  f"checkpoints/, monitor/, tensorboard/)")
+    console.print(f"run folder: {run_dir}/  (model.zip: final, best_model.zip: the best row above, config.yml, "
+                  f"evaluations.csv, checkpoints/, monitor/, tensorboard/)")
     console.print(f"evaluate it: python evaluate.py {run_dir / runs.BEST_MODEL} lqr --out {run_dir / 'eval'}")
 
 
