@@ -39,6 +39,18 @@ def _reset_noise(value) -> tuple[float, float, float, float]:
     return tuple(float(v) for v in np.broadcast_to(array.reshape(-1), (4,)))
 
 
+def positive_int(name: str, value) -> int:
+    """``value`` as an int if it is a positive integer (bools refused), else ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def check_render_mode(render_mode, render_modes) -> None:
+    if render_mode is not None and render_mode not in render_modes:
+        raise ValueError(f"render_mode must be one of {render_modes} or None, got {render_mode!r}")
+
+
 @dataclass(frozen=True)
 class SegwayTask:
     """Validated settings of one Segway task (see :class:`SegwayEnv` for their meaning)."""
@@ -71,13 +83,11 @@ class SegwayTask:
         unknown = set(reward_weights) - set(RewardWeights.__dataclass_fields__)
         if unknown:
             raise TypeError(f"unexpected keyword argument(s): {', '.join(sorted(unknown))}")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         noise = _reset_noise(reset_noise)
         task = cls(
             params=params,
             dt=_positive("dt", dt),
-            substeps=int(substeps),
+            substeps=positive_int("substeps", substeps),
             weights=RewardWeights(**reward_weights),
             tilt_limit=_positive("tilt_limit", tilt_limit),
             track_limit=_positive("track_limit", track_limit),

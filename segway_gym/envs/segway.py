@@ -14,7 +14,7 @@ from gymnasium.error import ResetNeeded
 from segway_gym import physics
 from segway_gym.params import SegwayParams
 from segway_gym.reward import cost_terms, reward_from_cost
-from segway_gym.task import SegwayTask
+from segway_gym.task import SegwayTask, check_render_mode
 
 
 def action_to_float(action) -> float:
@@ -145,8 +145,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
             params=params, dt=dt, substeps=substeps, tilt_limit=tilt_limit,
             track_limit=track_limit, reset_noise=reset_noise, **reward_weights,
         )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.task.dt))}
 

@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 from segway_gym import physics
 from segway_gym.params import SegwayParams
 from segway_gym.reward import COST_TERMS, cost_terms, reward_from_cost
-from segway_gym.task import SegwayTask
+from segway_gym.task import SegwayTask, check_render_mode, positive_int
 
 
 class SegwayVectorEnv(VectorEnv):
@@ -54,19 +54,13 @@ class SegwayVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **reward_weights: float,
     ):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer))
-                or max_episode_steps < 1):
-            raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.num_envs = positive_int("num_envs", num_envs)
+        self.max_episode_steps = positive_int("max_episode_steps", max_episode_steps)
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.task = SegwayTask.from_kwargs(
             params=params, dt=dt, substeps=substeps, tilt_limit=tilt_limit,
             track_limit=track_limit, reset_noise=reset_noise, **reward_weights,
         )
-        self.num_envs = int(num_envs)
-        self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.task.dt))}
 
