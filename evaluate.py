@@ -62,8 +62,7 @@ def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed:
     model_specs = [s for s in specs if s.endswith(".zip") or os.sep in s]
     for spec in specs:
         if spec not in policies.BASELINES and spec not in model_specs:
-            raise policies.PolicyError(
-                f"unknown policy {spec!r}: use one of {', '.join(policies.BASELINES)} or the path of an SB3 .zip")
+            raise policies.unknown_policy(spec)
     for spec in model_specs:
         policies.check_model_file(spec)
     if model_specs:

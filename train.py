@@ -166,14 +166,13 @@ def train(args) -> int:
               f"({hp['n_envs']} envs, {config['vec_env']}) -> {run_dir}/")
         model.learn(remaining, callback=callback, reset_num_timesteps=checkpoint is None,
                     progress_bar=not args.no_progress, tb_log_name=config["algo"])
-        normalizer = venv if hasattr(venv, "obs_rms") else None
         if callback.stopped_by_signal:
             path = callback.checkpoint()
             print(f"stopped by signal {stopper.received} at {model.num_timesteps} steps; checkpoint {path}")
             return 0
         callback.checkpoint()
         final = callback.evaluate()
-        atomic_save(model, normalizer, run_dir / runs.MODEL, run_dir / runs.VECNORMALIZE)
+        atomic_save(model, callback.vecnormalize(), run_dir / runs.MODEL, run_dir / runs.VECNORMALIZE)
     summary(config, run_dir, final, callback, time.time() - started)
     venv.close()
     return 0

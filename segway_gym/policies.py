@@ -28,6 +28,10 @@ class PolicyError(Exception):
     """An expected mistake in a policy argument; its message is one line for the user."""
 
 
+def unknown_policy(name: str) -> PolicyError:
+    return PolicyError(f"unknown policy {name!r}: use one of {', '.join(BASELINES)} or the path of an SB3 .zip")
+
+
 def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
     task = SegwayTask.from_kwargs(**env_kwargs)
     if name == "lqr":
@@ -38,7 +42,7 @@ def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
         return controllers.ZeroPolicy()
     if name == "random":
         return controllers.RandomPolicy(seed)
-    raise PolicyError(f"unknown policy {name!r}: use one of {', '.join(BASELINES)} or the path of an SB3 .zip")
+    raise unknown_policy(name)
 
 
 def algorithm_class(algo: str):

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from segway_gym import controllers, evaluation, runs
-from segway_gym.policies import ALGORITHMS, SB3Policy, algorithm_class
+from segway_gym import evaluation, runs
+from segway_gym.policies import ALGORITHMS, SB3Policy, algorithm_class, baseline
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq")
@@ -216,8 +216,7 @@ def make_callback(run_dir: Path, env_kwargs: dict, eval_freq: int, eval_episodes
         def __init__(self):
             super().__init__()
             self.starts = evaluation.start_states(env_kwargs, eval_episodes, eval_seed)
-            lqr_policy = controllers.lqr(__import__("segway_gym.task", fromlist=["SegwayTask"])
-                                         .SegwayTask.from_kwargs(**env_kwargs))
+            lqr_policy = baseline("lqr", env_kwargs)
             self.lqr = evaluation.summarize(evaluation.rollout(lqr_policy, env_kwargs, self.starts))
             self.best: tuple | None = None
             self.last_eval = self.last_checkpoint = 0
@@ -226,7 +225,8 @@ def make_callback(run_dir: Path, env_kwargs: dict, eval_freq: int, eval_episodes
             self.log_path = run_dir / runs.EVALUATIONS
             self.stopped_by_signal = False
 
-        def _vecnormalize(self):
+        def vecnormalize(self):
+            """The model's VecNormalize wrapper, or None where the run does not normalise."""
             from stable_baselines3.common.vec_env import VecNormalize
 
             env = self.model.get_env()
@@ -248,7 +248,7 @@ def make_callback(run_dir: Path, env_kwargs: dict, eval_freq: int, eval_episodes
             return True
 
         def evaluate(self) -> dict:
-            normalizer = self._vecnormalize()
+            normalizer = self.vecnormalize()
             policy = SB3Policy(self.model, normalizer)
             metrics = evaluation.add_lqr_ratios(
                 evaluation.summarize(evaluation.rollout(policy, env_kwargs, self.starts)), self.lqr)
@@ -272,7 +272,7 @@ def make_callback(run_dir: Path, env_kwargs: dict, eval_freq: int, eval_episodes
             directory = run_dir / runs.CHECKPOINTS
             directory.mkdir(exist_ok=True)
             path = directory / f"checkpoint_{self.num_timesteps}_steps.zip"
-            atomic_save(self.model, self._vecnormalize(), path)
+            atomic_save(self.model, self.vecnormalize(), path)
             return path
 
     return SegwayCallback()
