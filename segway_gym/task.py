@@ -39,6 +39,15 @@ def _reset_noise(value) -> tuple[float, float, float, float]:
     return tuple(float(v) for v in np.broadcast_to(array.reshape(-1), (4,)))
 
 
+def is_terminal(x, phi, tilt_limit, track_limit):
+    """The episode ends once |phi| > tilt_limit or |x| > track_limit (or the state is NaN).
+
+    Plain comparisons, so it serves floats, numpy arrays and numba alike; ``^ True``
+    negates a bool and a bool array in the same way.
+    """
+    return ((abs(phi) <= tilt_limit) & (abs(x) <= track_limit)) ^ True
+
+
 def positive_int(name: str, value) -> int:
     """``value`` as an int if it is a positive integer (bools refused), else ValueError naming it."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:

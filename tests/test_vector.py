@@ -36,9 +36,13 @@ def test_same_seed_same_batch_and_starts_match_the_single_env_distribution():
     assert np.abs(starts).max() <= 0.1
 
 
-def test_env_i_matches_a_single_env_across_an_autoreset():
+BACKENDS = ["numpy", "numba"]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_env_i_matches_a_single_env_across_an_autoreset(backend):
     n, steps = 6, 140
-    vec = SegwayVectorEnv(n, max_episode_steps=60)
+    vec = SegwayVectorEnv(n, max_episode_steps=60, backend=backend)
     rng = np.random.default_rng(3)
     starts = rng.uniform(-0.1, 0.1, (n, 4))
     actions = rng.uniform(-1.2, 1.2, (steps, n, 1))
@@ -67,6 +71,31 @@ def test_env_i_matches_a_single_env_across_an_autoreset():
     assert resets_seen >= n  # every env went through at least one autoreset
 
 
+def test_numba_and_numpy_backends_give_the_same_rollouts():
+    n = 300
+    rng = np.random.default_rng(11)
+    actions = rng.uniform(-1.5, 1.5, (200, n, 1))
+    envs = [SegwayVectorEnv(n, max_episode_steps=80, backend=b, substeps=2) for b in BACKENDS]
+    outputs = [env.reset(seed=5) for env in envs]
+    np.testing.assert_array_equal(outputs[0][0], outputs[1][0])
+    for action in actions:
+        (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = (env.step(action) for env in envs)
+        np.testing.assert_allclose(envs[0].state, envs[1].state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(te1, te2)
+        np.testing.assert_array_equal(tr1, tr2)
+        for key in i1:
+            np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
+
+
+def test_backend_choice():
+    assert SegwayVectorEnv(8).backend == "numpy"  # auto: too few envs to pay for numba's import
+    assert SegwayVectorEnv(256).backend == "numba"
+    assert SegwayVectorEnv(256, backend="numpy").backend == "numpy"
+    with pytest.raises(ValueError, match="backend"):
+        SegwayVectorEnv(4, backend="cuda")
+
+
 def test_truncation_is_per_env():
     vec = SegwayVectorEnv(3, max_episode_steps=10)
     vec.reset(options={"state": np.zeros((3, 4))})
@@ -90,8 +119,9 @@ def test_reset_mask_resets_only_those_envs():
 
 @pytest.mark.parametrize("bad", [np.zeros((3, 1)), np.zeros((4, 2)), np.array([[0.0], [np.nan], [0.0], [0.0]]),
                                  np.array([0.0, 0.0, np.inf, 0.0]), "x"])
-def test_bad_actions_raise_and_change_no_env(bad):
-    vec = SegwayVectorEnv(4)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_bad_actions_raise_and_change_no_env(bad, backend):
+    vec = SegwayVectorEnv(4, backend=backend)
     vec.reset(seed=0)
     before = vec.state
     with pytest.raises(ValueError, match="actions"):

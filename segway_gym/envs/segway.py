@@ -14,7 +14,7 @@ from gymnasium.error import ResetNeeded
 from segway_gym import physics
 from segway_gym.params import SegwayParams
 from segway_gym.reward import cost_terms, reward_from_cost
-from segway_gym.task import SegwayTask, check_render_mode
+from segway_gym.task import SegwayTask, check_render_mode, is_terminal
 
 
 def action_to_float(action) -> float:
@@ -207,8 +207,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._elapsed_steps += 1
 
         x, phi = state[0], state[1]
-        terminated = not (-self._tilt_limit <= phi <= self._tilt_limit
-                          and -self._track_limit <= x <= self._track_limit)
+        terminated = is_terminal(x, phi, self._tilt_limit, self._track_limit)
         terms = cost_terms(state, a, self._weights)
         cost = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
         reward = reward_from_cost(cost, self._weights)

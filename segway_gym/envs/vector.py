@@ -7,14 +7,31 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
+from gymnasium.error import DependencyNotInstalled, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from segway_gym import physics
 from segway_gym.params import SegwayParams
 from segway_gym.reward import COST_TERMS, cost_terms, reward_from_cost
-from segway_gym.task import SegwayTask, check_render_mode, positive_int
+from segway_gym.task import SegwayTask, check_render_mode, is_terminal, positive_int
+
+BACKENDS = ("auto", "numpy", "numba")
+AUTO_NUMBA_MIN_ENVS = 256
+
+
+def _resolve_backend(backend: str, num_envs: int) -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return backend
+    try:
+        import numba  # noqa: F401
+    except ImportError as error:
+        if backend == "numba":
+            raise DependencyNotInstalled('backend="numba" needs numba: pip install "segway-gym[fast]"') from error
+        return "numpy"
+    return "numba" if backend == "numba" or num_envs >= AUTO_NUMBA_MIN_ENVS else "numpy"
 
 
 class SegwayVectorEnv(VectorEnv):
@@ -36,6 +53,12 @@ class SegwayVectorEnv(VectorEnv):
     * Actions of shape (num_envs, 1) or (num_envs,); clipped to [-1, 1]; a
       wrong shape, NaN or inf raises ``ValueError`` and changes no env.
 
+    * ``backend``: ``"numpy"`` evaluates the physics functions on arrays;
+      ``"numba"`` runs the same functions compiled, in parallel over the cores
+      (:mod:`segway_gym.kernels`, needs ``segway-gym[fast]``); ``"auto"``
+      (default) takes numba when it is installed and ``num_envs >= 256``,
+      where it pays for its import (~0.5 s). Both give the same numbers.
+
     Made by ``gym.make_vec("Segway-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
     """
 
@@ -52,6 +75,7 @@ class SegwayVectorEnv(VectorEnv):
         track_limit: float = 3.0,
         reset_noise: float | Sequence[float] = 0.1,
         render_mode: str | None = None,
+        backend: str = "auto",
         **reward_weights: float,
     ):
         self.num_envs = positive_int("num_envs", num_envs)
@@ -69,6 +93,14 @@ class SegwayVectorEnv(VectorEnv):
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+        self.backend = _resolve_backend(backend, self.num_envs)
+        if self.backend == "numba":
+            from segway_gym import kernels
+
+            self._kernels = kernels
+            self._params_tuple = kernels.as_tuple(self.task.params, kernels.ParamsTuple)
+            self._weights_tuple = kernels.as_tuple(self.task.weights, kernels.WeightsTuple)
 
         self._state: np.ndarray | None = None  # (4, num_envs): rows x, phi, x_dot, phi_dot
         self._torque = np.zeros(self.num_envs)
@@ -116,7 +148,8 @@ class SegwayVectorEnv(VectorEnv):
         self._torque[mask] = 0.0
         self._steps[mask] = 0
         self._prev_done[mask] = False
-        return self._observation(), self._info(np.zeros(self.num_envs))
+        obs, _, _, info = self._observe(np.zeros(self.num_envs))
+        return obs, info
 
     def step(self, actions):
         if self._state is None:
@@ -124,10 +157,7 @@ class SegwayVectorEnv(VectorEnv):
         a = self._validate_actions(actions)
         resetting = self._prev_done
         torque = a * self.task.params.max_torque
-        stepped = physics.integrate(tuple(self._state), torque, self.task.dt, self.task.substeps,
-                                    self.task.params, np.sin, np.cos)
-        for row, values in enumerate(stepped):
-            self._state[row] = values
+        self._advance(torque)
         self._steps += 1
         if resetting.any():
             count = int(resetting.sum())
@@ -137,16 +167,24 @@ class SegwayVectorEnv(VectorEnv):
             torque[resetting] = 0.0
         self._torque = torque
 
-        x, phi = self._state[0], self._state[1]
-        terminated = (np.abs(phi) > self.task.tilt_limit) | (np.abs(x) > self.task.track_limit)
+        obs, reward, terminated, info = self._observe(a)
         truncated = self._steps >= self.max_episode_steps
-        info = self._info(a)
-        reward = reward_from_cost(info["cost"], self.task.weights, np.minimum)
-        reward[resetting] = 0.0
-        terminated[resetting] = False
-        truncated[resetting] = False
+        if resetting.any():
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
         self._prev_done = terminated | truncated
-        return self._observation(), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
+
+    def _advance(self, torque: np.ndarray) -> None:
+        """Integrate every env over dt in place, with the same physics functions on either backend."""
+        if self.backend == "numba":
+            self._kernels.integrate(self._state, torque, self.task.dt, self.task.substeps, self._params_tuple)
+            return
+        stepped = physics.integrate(tuple(self._state), torque, self.task.dt, self.task.substeps,
+                                    self.task.params, np.sin, np.cos)
+        for row, values in enumerate(stepped):
+            self._state[row] = values
 
     def _validate_actions(self, actions) -> np.ndarray:
         try:
@@ -161,16 +199,28 @@ class SegwayVectorEnv(VectorEnv):
             raise ValueError(f"actions must be finite; envs {bad[:10].tolist()} got NaN or inf")
         return np.clip(a, -1.0, 1.0, out=a)
 
-    def _observation(self) -> np.ndarray:
-        return self._state.T.astype(np.float32)
-
-    def _info(self, a: np.ndarray) -> dict[str, np.ndarray]:
-        terms = cost_terms(tuple(self._state), a, self.task.weights)
-        info = dict(zip(COST_TERMS, terms, strict=True))
-        info["cost"] = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+    def _observe(self, a: np.ndarray):
+        """(obs, reward, terminated, info) of the current states under the clipped actions ``a``."""
+        task, n = self.task, self.num_envs
+        if self.backend == "numba":
+            obs, terms = np.empty((n, 4), dtype=np.float32), np.empty((6, n))
+            energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
+            self._kernels.observe(self._state, a, self._params_tuple, self._weights_tuple, task.tilt_limit,
+                                  task.track_limit, obs, terms, energy, reward, terminated)
+            cost = terms[5]
+        else:
+            state = tuple(self._state)
+            terms = cost_terms(state, a, task.weights)
+            cost = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+            reward = reward_from_cost(cost, task.weights, np.minimum)
+            energy = physics.mechanical_energy(state, task.params, np.cos)
+            terminated = is_terminal(state[0], state[1], task.tilt_limit, task.track_limit)
+            obs = self._state.T.astype(np.float32)
+        info = dict(zip(COST_TERMS, terms[:5], strict=True))
+        info["cost"] = cost
         info["torque"] = self._torque.copy()
-        info["energy"] = physics.mechanical_energy(tuple(self._state), self.task.params, np.cos)
-        return info
+        info["energy"] = energy
+        return obs, reward, terminated, info
 
     def render(self):
         """An rgb_array frame: the env itself for num_envs == 1, else a grid of the first (up to 16)."""
