@@ -38,38 +38,46 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--out", type=Path, default=Path("bench_results/training"))
+    parser.add_argument("--reuse", action="store_true", help="report on runs already in --out instead of retraining")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    rows, curves, lqr_return = [], {}, None
+    rows, curves, lqr_returns = [], {}, []
     for algo in args.algos:
         for seed in args.seeds:
             run_dir = args.out / f"{algo}_seed{seed}"
-            subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", algo, "--seed", str(seed),
-                            "--out", str(run_dir), "--no-progress"], check=True)
+            reuse = args.reuse and (run_dir / "eval" / "results.json").is_file()
+            if not reuse:
+                subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", algo, "--seed", str(seed),
+                                "--out", str(run_dir), "--no-progress"], check=True)
             with open(run_dir / "evaluations.csv") as handle:
                 history = list(csv.DictReader(handle))
             steps = np.array([float(r["timesteps"]) for r in history])
             returns = np.array([float(r["mean_return"]) for r in history])
             curves.setdefault(algo, []).append((steps, returns))
+            # LQR's return on the same 20 evaluation starts, recovered from the logged ratio.
+            lqr_returns.append(float(history[0]["mean_return"]) / float(history[0]["return_ratio_to_lqr"]))
             first = next((r for r in history if meets_bar(r)), None)
-            subprocess.run([sys.executable, str(ROOT / "evaluate.py"), str(run_dir / "best_model.zip"), "lqr",
-                            "--episodes", "100", "--seed", "0", "--out", str(run_dir / "eval"), "--no-plots"],
-                           check=True)
+            if not reuse:
+                subprocess.run([sys.executable, str(ROOT / "evaluate.py"), str(run_dir / "best_model.zip"), "lqr",
+                                "--episodes", "100", "--seed", "0", "--out", str(run_dir / "eval"), "--no-plots"],
+                               check=True)
             results = json.loads((run_dir / "eval" / "results.json").read_text())
             best = results["policies"]["best_model"]
-            lqr_return = results["policies"]["lqr"]["mean_return"]
             rows.append({
                 "algo": algo, "seed": seed,
                 "steps_to_bar": int(first["timesteps"]) if first else None,
                 "wall_s_to_bar": float(first["wall_time_s"]) if first else None,
+                "steps": int(history[-1]["timesteps"]), "wall_s": float(history[-1]["wall_time_s"]),
                 "success_rate": best["success_rate"], "return_ratio": best["return_ratio_to_lqr"],
                 "cost_ratio": best["cost_ratio_to_lqr"],
             })
-    lines = ["| algo | seed | steps to bar | wall s to bar | success (100 ep) | return / LQR | cost / LQR |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| algo | seed | steps to bar | wall s to bar | steps, wall s in all | success (100 ep) "
+             "| return / LQR | cost / LQR |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         reached = (f"{r['steps_to_bar']:,}", f"{r['wall_s_to_bar']:.0f}") if r["steps_to_bar"] else ("not reached",) * 2
-        lines.append(f"| {r['algo']} | {r['seed']} | {reached[0]} | {reached[1]} | {r['success_rate']:.0%} | "
+        lines.append(f"| {r['algo']} | {r['seed']} | {reached[0]} | {reached[1]} | {r['steps']:,}, {r['wall_s']:.0f} "
+                     f"| {r['success_rate']:.0%} | "
                      f"{r['return_ratio']:.4f} | {r['cost_ratio']:.2f} |")
     table = "\n".join(lines)
     (args.out / "training.md").write_text(table + "\n")
@@ -77,12 +85,13 @@ def main() -> None:
 
     fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4.2), squeeze=False)
     for ax, (algo, runs) in zip(axes[0], curves.items(), strict=True):
-        grid = np.linspace(0, min(steps[-1] for steps, _ in runs), 100)
+        # Only where every seed has evaluations: no extrapolation before the first or after the last.
+        grid = np.linspace(max(steps[0] for steps, _ in runs), min(steps[-1] for steps, _ in runs), 100)
         values = np.array([np.interp(grid, steps, returns) for steps, returns in runs])
         ax.fill_between(grid, values.min(axis=0), values.max(axis=0), alpha=0.25,
                         label=f"min–max over {len(runs)} seeds")
         ax.plot(grid, values.mean(axis=0), label=f"{algo.upper()} mean")
-        ax.axhline(lqr_return, color="black", linestyle="--", label="LQR")
+        ax.axhline(float(np.mean(lqr_returns)), color="black", linestyle="--", label="LQR (same starts)")
         ax.set_xlabel("env steps")
         ax.set_ylabel("evaluation return (20 fixed-seed episodes)")
         ax.set_title(f"{algo.upper()} on Segway-v0")
