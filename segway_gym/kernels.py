@@ -19,7 +19,6 @@ import dataclasses
 from typing import NamedTuple
 
 import numba
-import numpy as np
 from numba.extending import register_jitable
 
 from segway_gym import physics, task
@@ -86,15 +85,3 @@ def observe(state, action, params, weights, tilt_limit, track_limit, obs, terms,
         terminated[i] = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
         for k in range(4):
             obs[i, k] = s[k]
-
-
-def warm_up() -> None:
-    """Compile (or load from the cache) both kernels once."""
-    from segway_gym.params import SegwayParams
-    from segway_gym.reward import RewardWeights
-
-    params = as_tuple(SegwayParams(), ParamsTuple)
-    state = np.zeros((4, 2))
-    integrate(state, np.zeros(2), 0.01, 1, params)
-    observe(state, np.zeros(2), params, as_tuple(RewardWeights(), WeightsTuple), 0.5, 3.0,
-            np.zeros((2, 4), dtype=np.float32), np.zeros((6, 2)), np.zeros(2), np.zeros(2), np.zeros(2, dtype=bool))

@@ -20,8 +20,8 @@ from segway_gym.task import SegwayTask, check_render_mode, is_terminal
 def action_to_float(action) -> float:
     """The single action value as a float, clipped to [-1, 1]; ValueError if NaN or inf."""
     # Fast path for what SB3 and most users send: a float32 array of shape (1,).
-    if type(action) is np.ndarray and action.shape == (1,):
-        value = float(action[0])
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        value = action.item()  # a Python float, without the numpy scalar that action[0] builds
     else:
         try:
             array = np.asarray(action, dtype=np.float64)
@@ -155,6 +155,8 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._max_torque = self._params.max_torque
         self._tilt_limit = self.task.tilt_limit
         self._track_limit = self.task.track_limit
+        self._dt = self.task.dt
+        self._substeps = self.task.substeps
 
         high = self.task.observation_high()
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
@@ -201,7 +203,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ResetNeeded("Call reset() before step().")
         a = action_to_float(action)  # validates before anything changes
         torque = a * self._max_torque
-        state = physics.integrate(self._state, torque, self.task.dt, self.task.substeps, self._params)
+        state = physics.integrate(self._state, torque, self._dt, self._substeps, self._params)
         self._state = state
         self._last_torque = torque
         self._elapsed_steps += 1
