@@ -35,6 +35,7 @@ from segway_gym.training import (
     make_vec_env,
     newest_checkpoint,
     parse_overrides,
+    resolve_policy,
 )
 
 
@@ -87,6 +88,10 @@ def resolve_config(args) -> dict:
         if int(hyperparams[key]) < 1:
             raise ConfigError(f"{key} must be a positive integer, got {hyperparams[key]!r}")
     env_kwargs = parse_overrides(args.env_kwargs)
+    if not isinstance(hyperparams.get("train_env_kwargs") or {}, dict):
+        raise ConfigError(f"train_env_kwargs must be a mapping of env arguments, "
+                          f"got {hyperparams['train_env_kwargs']!r}")
+    resolve_policy(hyperparams["policy"], args.algo, hyperparams.get("normalize", False))
     return {
         "algo": args.algo,
         "env_id": args.env,
@@ -117,8 +122,9 @@ def build(config: dict, run_dir: Path, resume_from: Path | None):
     from stable_baselines3.common.vec_env import VecNormalize
 
     hp = config["hyperparams"]
-    venv = make_vec_env(config["env_id"], config["env_kwargs"], hp["n_envs"], config["seed"], config["vec_env"],
-                        run_dir)
+    # Training-only env settings (a wider start distribution, say) on top of the task's; evaluation keeps the task's.
+    train_env_kwargs = {**config["env_kwargs"], **(hp.get("train_env_kwargs") or {})}
+    venv = make_vec_env(config["env_id"], train_env_kwargs, hp["n_envs"], config["seed"], config["vec_env"], run_dir)
     cls = algorithm_class(config["algo"])
     kwargs = algorithm_kwargs(hp, config["algo"])
     normalize = hp.get("normalize", False)
@@ -131,8 +137,13 @@ def build(config: dict, run_dir: Path, resume_from: Path | None):
     if normalize:
         normalize_kwargs = normalize if isinstance(normalize, dict) else {}
         venv = VecNormalize(venv, gamma=kwargs.get("gamma", 0.99), **normalize_kwargs)
-    model = cls(hp["policy"], venv, seed=config["seed"], device=config["device"],
-                tensorboard_log=str(run_dir / runs.TENSORBOARD), verbose=0, **kwargs)
+    policy = resolve_policy(hp["policy"], config["algo"], normalize)
+    try:
+        model = cls(policy, venv, seed=config["seed"], device=config["device"],
+                    tensorboard_log=str(run_dir / runs.TENSORBOARD), verbose=0, **kwargs)
+    except (TypeError, ValueError) as error:  # how SB3 and the policies refuse their arguments
+        venv.close()
+        raise ConfigError(f"{config['algo'].upper()} with these hyperparameters: {error}") from None
     return model, venv
 
 
@@ -152,10 +163,11 @@ def train(args) -> int:
         config = resolve_config(args)
         run_dir = prepare_run_dir(args.out, config["algo"])
         checkpoint, done_steps = None, 0
-        with open(run_dir / runs.CONFIG, "w") as handle:
-            yaml.safe_dump(config, handle, sort_keys=False)
     hp = config["hyperparams"]
     model, venv = build(config, run_dir, checkpoint)
+    if checkpoint is None:  # written once the settings have proved buildable
+        with open(run_dir / runs.CONFIG, "w") as handle:
+            yaml.safe_dump(config, handle, sort_keys=False)
     remaining = max(0, hp["n_timesteps"] - done_steps)
     started = time.time()
     with StopOnSignal() as stopper:

@@ -33,7 +33,8 @@ from segway_gym import evaluation, runs
 from segway_gym.policies import ALGORITHMS, SB3Policy, algorithm_class, baseline
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
-SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq")
+SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
+               "train_env_kwargs")
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
 
@@ -121,6 +122,26 @@ def _action_noise(spec):
     return cls(mean=np.zeros(1), sigma=std * np.ones(1))
 
 
+def resolve_policy(name: str, algo: str, normalize) -> Any:
+    """The ``policy`` a hyperparameter file names: one of SB3's for ``algo``, or a mirror-symmetric one."""
+    from segway_gym.symmetric import POLICIES
+
+    if name in POLICIES:
+        policy_class, algos = POLICIES[name]
+        if algo not in algos:
+            raise ConfigError(f"policy {name!r} serves {', '.join(algos)}, not {algo}")
+        norm_obs = normalize.get("norm_obs", True) if isinstance(normalize, dict) else bool(normalize)
+        if norm_obs:
+            raise ConfigError(f"policy {name!r} needs raw observations (VecNormalize's running mean moves the "
+                              f"zero it is symmetric about): set normalize: false or {{norm_obs: false}}")
+        return policy_class
+    aliases = algorithm_class(algo).policy_aliases
+    if name not in aliases:
+        known = sorted(set(aliases) | {n for n, (_, algos) in POLICIES.items() if algo in algos})
+        raise ConfigError(f"policy {name!r}: {algo.upper()} takes one of {', '.join(known)}")
+    return name
+
+
 def signature_check(algo: str, kwargs: dict[str, Any]) -> None:
     import inspect
 
@@ -132,11 +153,18 @@ def signature_check(algo: str, kwargs: dict[str, Any]) -> None:
 
 def make_vec_env(env_id: str, env_kwargs: dict, n_envs: int, seed: int, vec_env: str, run_dir: Path):
     """The training VecEnv with a monitor writing ``monitor/`` CSVs."""
+    monitor_dir = run_dir / runs.MONITOR
+    monitor_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        return _make_vec_env(env_id, env_kwargs, n_envs, seed, vec_env, monitor_dir)
+    except (TypeError, ValueError) as error:  # a bad env keyword argument, raised by the env itself
+        raise ConfigError(f"env settings {env_kwargs}: {error}") from None
+
+
+def _make_vec_env(env_id, env_kwargs, n_envs, seed, vec_env, monitor_dir):
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    monitor_dir = run_dir / runs.MONITOR
-    monitor_dir.mkdir(parents=True, exist_ok=True)
     if vec_env == "batched":
         if env_id != "Segway-v0":
             raise ConfigError("--vec-env batched serves Segway-v0 only; use dummy or subproc for other envs")

@@ -23,7 +23,8 @@ def run(script, *args, timeout=240):
 def ppo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "ppo"
     result = run("train.py", "--algo", "ppo", "--timesteps", "2048", "--n-envs", "4", "--out", str(out),
-                 "--set", "n_steps:256", "batch_size:256", "checkpoint_freq:1024", *FAST)
+                 "--set", "n_steps:256", "batch_size:256", "checkpoint_freq:1024",
+                 "normalize:{norm_obs: false, norm_reward: true}", *FAST)
     assert result.returncode == 0, result.stderr
     return out, result
 
@@ -49,6 +50,16 @@ def test_ppo_run_folder_is_complete(ppo_run):
     assert "run folder" in result.stdout and "lqr" in result.stdout
     header = (out / "evaluations.csv").read_text().splitlines()[0].split(",")
     assert {"timesteps", "success_rate", "return_ratio_to_lqr", "cost_ratio_to_lqr"} <= set(header)
+
+
+def test_train_env_kwargs_shape_training_only(ppo_run):
+    out, _ = ppo_run
+    config = yaml.safe_load((out / "config.yml").read_text())
+    assert config["env_kwargs"] == {}  # evaluation: Segway-v0 itself
+    assert config["hyperparams"]["train_env_kwargs"]["max_episode_steps"] == 250
+    monitor = next((out / "monitor").glob("*.csv")).read_text().splitlines()
+    lengths = [int(float(line.split(",")[1])) for line in monitor[2:]]
+    assert lengths and max(lengths) <= 250
 
 
 def test_saved_config_reproduces_the_settings(ppo_run):
@@ -115,7 +126,14 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
      (["--algo", "ppo", "--hyperparams", "{bad}"], "no such hyperparameter file"),
      (["--algo", "ppo", "--set", "not_a_hyperparameter:1"], "does not take"),
      (["--algo", "ppo", "--out", "/proc/segway_run"], "cannot write"),
-     (["--resume", "/nonexistent_run"], "no config.yml")],
+     (["--resume", "/nonexistent_run"], "no config.yml"),
+     (["--algo", "ppo", "--set", "policy:NoSuchPolicy"], "PPO takes one of"),
+     (["--algo", "ppo", "--set", "policy:MirrorSACPolicy"], "serves sac, not ppo"),
+     (["--algo", "ppo", "--set", "normalize:true"], "needs raw observations"),
+     (["--algo", "sac", "--set", "policy:MirrorSACPolicy", "policy_kwargs:{activation_fn: relu}"], "must be odd"),
+     (["--algo", "ppo", "--set", "train_env_kwargs:[1]"], "train_env_kwargs must be a mapping"),
+     (["--algo", "ppo", "--set", "train_env_kwargs:{tilt_weight: -1}"], "tilt_weight must be non-negative"),
+     (["--algo", "ppo", "--env-kwargs", "no_such_argument:1"], "unexpected keyword argument")],
 )
 def test_bad_arguments_get_clear_errors(args, message, tmp_path):
     args = [a.replace("{bad}", str(tmp_path / "missing.yml")) for a in args]
@@ -146,3 +164,38 @@ def test_linear_schedule_and_policy_kwargs_are_built():
 
     assert kwargs["policy_kwargs"]["activation_fn"] is torch.nn.Tanh
     assert "n_timesteps" not in kwargs and "normalize" not in kwargs
+
+
+@pytest.mark.parametrize("algo, policy", [("ppo", "MirrorMlpPolicy"), ("a2c", "MirrorMlpPolicy"),
+                                          ("sac", "MirrorSACPolicy"), ("td3", "MirrorTD3Policy")])
+def test_mirror_policies_are_odd_and_stay_odd_through_training(algo, policy):
+    import numpy as np
+    import torch
+
+    from segway_gym.policies import algorithm_class
+    from segway_gym.sb3 import SegwaySB3VecEnv
+    from segway_gym.symmetric import POLICIES
+
+    kwargs = {"learning_starts": 50, "batch_size": 32} if algo in ("sac", "td3") else {"n_steps": 64}
+    model = algorithm_class(algo)(POLICIES[policy][0], SegwaySB3VecEnv(num_envs=1, seed=0), seed=0, device="cpu",
+                                  policy_kwargs={"net_arch": [16, 16], "activation_fn": torch.nn.Tanh}, **kwargs)
+    model.learn(200)  # the optimizer must not bring a bias back
+    states = np.random.default_rng(0).normal(scale=0.2, size=(64, 4)).astype(np.float32)
+    actions, _ = model.predict(states, deterministic=True)
+    mirrored, _ = model.predict(-states, deterministic=True)
+    np.testing.assert_allclose(mirrored, -actions, atol=1e-6)
+    upright, _ = model.predict(np.zeros((1, 4), np.float32), deterministic=True)
+    assert np.all(upright == 0.0)
+    assert np.abs(actions).max() > 0  # odd, not zero
+
+
+def test_mirror_policy_refuses_an_activation_that_is_not_odd():
+    import torch
+
+    from segway_gym.policies import algorithm_class
+    from segway_gym.sb3 import SegwaySB3VecEnv
+    from segway_gym.symmetric import MirrorActorCriticPolicy
+
+    with pytest.raises(ValueError, match="activation_fn must be odd"):
+        algorithm_class("ppo")(MirrorActorCriticPolicy, SegwaySB3VecEnv(num_envs=1), device="cpu",
+                               policy_kwargs={"activation_fn": torch.nn.ReLU})

@@ -1,11 +1,21 @@
 # PPO on Segway-v0. Tuned with bench/bench_training.py; see README "Training".
 Segway-v0:
   n_timesteps: 2.0e+5
-  n_envs: 16
-  policy: MlpPolicy
-  normalize: {norm_obs: true, norm_reward: false}
+  n_envs: 8
+  # An odd actor (segway_gym.symmetric): zero torque at the upright at rest, so no bias
+  # leaves the Segway parked away from x = 0. It needs raw observations.
+  policy: MirrorMlpPolicy
+  normalize: false
+  # Training-only reward shaping, evaluation keeps Segway-v0's own cost. Ten times the
+  # position and velocity weights make the slow return to x = 0 worth learning (LQR for
+  # these weights costs 1.07x the default LQR on the default cost); 2.5 s episodes, with
+  # bootstrapping at the time limit, give four times the starts per step.
+  train_env_kwargs:
+    position_weight: 1.0
+    velocity_weight: 1.0
+    max_episode_steps: 250
   n_steps: 256
-  batch_size: 512
+  batch_size: 256
   n_epochs: 10
   gamma: 0.995
   gae_lambda: 0.95

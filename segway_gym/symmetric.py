@@ -1,0 +1,83 @@
+"""Mirror-symmetric actors for SB3: a(-s) = -a(s), the symmetry of the Segway itself.
+
+The physics is odd under the mirror map (x, phi, x_dot, phi_dot, u) -> -(...), and
+the reward is even, so the optimal policy is odd: it gives exactly zero torque at
+the upright at rest. An ordinary MLP learns that only approximately; the bias it
+keeps makes the Segway settle away from x = 0 (a ~0.3 action-unit bias is a
+~0.1 m offset with a learned position gain), which is most of what separates a
+trained agent's cost from LQR's. An MLP without biases and with an odd activation
+is odd by construction, so these policies drop the actor's biases and refuse
+activations that are not odd. The critic is left as it is.
+
+Oddness holds in the coordinates the network sees: use it with raw observations
+or with a normalisation that only scales (``VecNormalize`` also subtracts a running
+mean, which moves the zero).
+
+In a hyperparameter file: ``policy: MirrorMlpPolicy`` (PPO, A2C),
+``MirrorSACPolicy`` (SAC) or ``MirrorTD3Policy`` (TD3). SAC and TD3 default to
+ReLU, which is not odd: set ``policy_kwargs: {activation_fn: tanh}``.
+"""
+
+from __future__ import annotations
+
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.sac.policies import Actor, SACPolicy
+from stable_baselines3.td3.policies import Actor as TD3Actor
+from stable_baselines3.td3.policies import TD3Policy
+from torch import nn
+
+ODD_ACTIVATIONS = (nn.Tanh, nn.Identity, nn.Hardtanh, nn.Softsign, nn.Tanhshrink)
+
+
+def strip_biases(module: nn.Module) -> None:
+    """Remove the bias of every Linear layer in ``module`` (before an optimizer is built)."""
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            layer.register_parameter("bias", None)
+
+
+def check_odd(activation_fn) -> None:
+    if not (isinstance(activation_fn, type) and issubclass(activation_fn, ODD_ACTIVATIONS)):
+        names = ", ".join(cls.__name__ for cls in ODD_ACTIVATIONS)
+        raise ValueError(f"activation_fn must be odd for a mirror-symmetric actor ({names}), got {activation_fn!r}")
+
+
+class MirrorActorCriticPolicy(ActorCriticPolicy):
+    """PPO/A2C ``MlpPolicy`` whose action mean is odd in the observation."""
+
+    def _build(self, lr_schedule) -> None:
+        check_odd(self.activation_fn)
+        super()._build(lr_schedule)
+        strip_biases(self.mlp_extractor.policy_net)
+        strip_biases(self.action_net)
+        # The optimizer was built over the removed biases; build it again over what is left.
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+
+class MirrorSACPolicy(SACPolicy):
+    """SAC ``MlpPolicy`` whose actor mean (before the tanh squash) is odd in the observation."""
+
+    def make_actor(self, features_extractor=None) -> Actor:
+        check_odd(self.actor_kwargs["activation_fn"])
+        actor = super().make_actor(features_extractor)
+        strip_biases(actor.latent_pi)
+        strip_biases(actor.mu)
+        return actor
+
+
+class MirrorTD3Policy(TD3Policy):
+    """TD3 ``MlpPolicy`` whose actor (tanh-squashed) is odd in the observation."""
+
+    def make_actor(self, features_extractor=None) -> TD3Actor:
+        check_odd(self.actor_kwargs["activation_fn"])
+        actor = super().make_actor(features_extractor)
+        strip_biases(actor.mu)
+        return actor
+
+
+POLICIES = {
+    "MirrorMlpPolicy": (MirrorActorCriticPolicy, ("ppo", "a2c")),
+    "MirrorSACPolicy": (MirrorSACPolicy, ("sac",)),
+    "MirrorTD3Policy": (MirrorTD3Policy, ("td3",)),
+}
+"""Policy names a hyperparameter file may use, with the algorithms each serves."""
