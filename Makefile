@@ -19,6 +19,7 @@ RUN ?= runs/demo
 
 # The main job: train PPO with the tuned config, evaluate it against LQR and the baselines.
 demo: $(STAMP)
+	rm -rf $(RUN)  # the demo folder is replaced on each run
 	$(PY) train.py --algo ppo --out $(RUN)
 	SDL_VIDEODRIVER=dummy $(PY) evaluate.py $(RUN)/best_model.zip lqr pid zero --episodes 100 --out $(RUN)/eval
 	@echo "Done. Run folder: $(RUN)/   Tables and plots: $(RUN)/eval/ (results.md, trajectories.png, returns.png, region_of_attraction.png)"

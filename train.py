@@ -107,6 +107,9 @@ def resolve_config(args) -> dict:
 
 def prepare_run_dir(path: Path | None, algo: str) -> Path:
     path = path or Path("runs") / f"{algo}_{datetime.now():%Y%m%d_%H%M%S}"
+    if (path / runs.CONFIG).exists():  # never mix two runs' logs and models in one folder
+        raise ConfigError(f"--out {path}: already holds a run ({runs.CONFIG}); continue it with --resume {path} "
+                          f"or choose another folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / ".write_test"

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -47,6 +48,7 @@ def main() -> None:
             run_dir = args.out / f"{algo}_seed{seed}"
             reuse = args.reuse and (run_dir / "eval" / "results.json").is_file()
             if not reuse:
+                shutil.rmtree(run_dir, ignore_errors=True)  # this script's own output: a fresh run each time
                 subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", algo, "--seed", str(seed),
                                 "--out", str(run_dir), "--no-progress"], check=True)
             with open(run_dir / "evaluations.csv") as handle:

@@ -62,6 +62,14 @@ def test_train_env_kwargs_shape_training_only(ppo_run):
     assert lengths and max(lengths) <= 250
 
 
+def test_a_finished_run_is_not_overwritten(ppo_run):
+    out, _ = ppo_run
+    before = (out / "evaluations.csv").read_text()
+    result = run("train.py", "--algo", "ppo", "--out", str(out), "--timesteps", "100")
+    assert result.returncode != 0 and "already holds a run" in result.stderr and "--resume" in result.stderr
+    assert (out / "evaluations.csv").read_text() == before
+
+
 def test_saved_config_reproduces_the_settings(ppo_run):
     out, _ = ppo_run
     config = yaml.safe_load((out / "config.yml").read_text())
