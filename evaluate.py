@@ -158,7 +158,9 @@ def write_results(results: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.json", "w") as handle:
         json.dump(results, handle, indent=2, allow_nan=True)
-    keys = [key for key, _, _ in COLUMNS]
+    from segway_gym.reward import COST_TERMS
+
+    keys = [key for key, _, _ in COLUMNS] + list(COST_TERMS)
     with open(out / "results.csv", "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["policy", *keys])
@@ -170,6 +172,11 @@ def write_results(results: dict, out: Path) -> None:
         "|---" * (len(COLUMNS) + 1) + "|",
     ]
     lines += [f"| {name} | " + " | ".join(_cells(m)) + " |" for name, m in results["policies"].items()]
+    lines += ["", "Cost per step, term by term (they add up to cost/step):", "",
+              "| policy | " + " | ".join(term.removeprefix("cost_").replace("_", " ") for term in COST_TERMS) + " |",
+              "|---" * (len(COST_TERMS) + 1) + "|"]
+    lines += [f"| {name} | " + " | ".join(f"{m[term]:.5f}" if term in m else "–" for term in COST_TERMS) + " |"
+              for name, m in results["policies"].items()]
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from segway_gym import MAX_EPISODE_STEPS
 from segway_gym.envs.vector import SegwayVectorEnv
+from segway_gym.reward import COST_TERMS
 from segway_gym.task import SegwayTask
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -38,6 +39,7 @@ class Rollouts:
     reward: np.ndarray
     cost: np.ndarray
     lengths: np.ndarray  # steps until termination or the limit
+    cost_term_sums: np.ndarray | None = None  # (episodes, len(COST_TERMS)): each term summed over the episode
 
     @property
     def returns(self) -> np.ndarray:
@@ -62,6 +64,7 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
     shape = (episodes, max_steps)
     records = {name: np.full(shape, np.nan) for name in ("x", "phi", "torque", "reward", "cost")}
     lengths = np.zeros(episodes, dtype=np.int64)
+    term_sums = np.zeros((episodes, len(COST_TERMS)))
     running = np.ones(episodes, dtype=bool)
     for t in range(max_steps):
         actions = np.asarray(policy(obs), dtype=np.float32).reshape(episodes, 1)
@@ -71,6 +74,8 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
         records["torque"][running, t] = info["torque"][running]
         records["reward"][running, t] = reward[running]
         records["cost"][running, t] = info["cost"][running]
+        for i, term in enumerate(COST_TERMS):
+            term_sums[running, i] += info[term][running]
         lengths[running] += 1
         running &= ~(terminated | truncated)
         if progress is not None:
@@ -78,7 +83,7 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
         if not running.any():
             break
     env.close()
-    return Rollouts(env.dt, max_steps, lengths=lengths, **records)
+    return Rollouts(env.dt, max_steps, lengths=lengths, cost_term_sums=term_sums, **records)
 
 
 def settling_times(rollouts: Rollouts, band: float = SETTLING_BAND) -> np.ndarray:
@@ -93,9 +98,18 @@ def settling_times(rollouts: Rollouts, band: float = SETTLING_BAND) -> np.ndarra
 
 
 def summarize(rollouts: Rollouts) -> dict[str, float]:
-    """The metrics of :data:`METRICS` over a batch of episodes."""
+    """The metrics of :data:`METRICS` over a batch of episodes, and the per-step mean of each cost term.
+
+    The cost terms (``cost_tilt``, ``cost_position``, ...: :data:`~segway_gym.reward.COST_TERMS`) add
+    up to ``mean_cost`` and show where a policy pays: a policy that parks away from x = 0, say,
+    pays in ``cost_position``.
+    """
     returns = rollouts.returns
     settle = settling_times(rollouts)
+    terms = {}
+    if rollouts.cost_term_sums is not None:
+        per_step = rollouts.cost_term_sums.sum(axis=0) / max(int(rollouts.lengths.sum()), 1)
+        terms = {term: float(value) for term, value in zip(COST_TERMS, per_step, strict=True)}
     return {
         "success_rate": float(rollouts.success.mean()),
         "mean_return": float(returns.mean()),
@@ -106,6 +120,7 @@ def summarize(rollouts: Rollouts) -> dict[str, float]:
         "rms_torque": float(np.sqrt(np.nanmean(rollouts.torque**2))),
         "max_abs_x": float(np.nanmax(np.abs(rollouts.x))),
         "settling_time": float(np.nanmean(settle)) if np.isfinite(settle).any() else float("nan"),
+        **terms,
     }
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from segway_gym import evaluation
+from segway_gym import evaluation, policies
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -94,3 +94,12 @@ def test_settling_time_and_metrics_on_a_known_trajectory():
     m = evaluation.summarize(r)
     assert m["success_rate"] == 1.0 and m["mean_return"] == 2.5 and m["max_abs_x"] == 2.0
     assert m["rms_torque"] == pytest.approx(3.0) and m["mean_cost"] == 0.25
+
+
+def test_cost_terms_add_up_to_the_mean_cost():
+    from segway_gym.reward import COST_TERMS
+
+    starts = evaluation.start_states({}, 8, seed=3)
+    metrics = evaluation.summarize(evaluation.rollout(policies.baseline("lqr", {}), {}, starts, max_steps=200))
+    assert all(metrics[term] >= 0 for term in COST_TERMS)
+    assert sum(metrics[term] for term in COST_TERMS) == pytest.approx(metrics["mean_cost"], rel=1e-9)
