@@ -20,11 +20,34 @@ ReLU, which is not odd: set ``policy_kwargs: {activation_fn: tanh}``.
 
 from __future__ import annotations
 
+import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from stable_baselines3.td3.policies import Actor as TD3Actor
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
+
+
+class ScaledObservation(BaseFeaturesExtractor):
+    """Divides each observation component by a fixed scale: normalisation that keeps the zero.
+
+    ``policy_kwargs: {features_extractor_class: ScaledObservation,
+    features_extractor_kwargs: {scale: [0.1, 0.05, 0.2, 0.3]}}`` brings a balancing
+    Segway's small states (m, rad, m/s, rad/s) to order one, as VecNormalize would,
+    without the running mean that breaks the mirror symmetry.
+    """
+
+    def __init__(self, observation_space, scale):
+        super().__init__(observation_space, features_dim=int(observation_space.shape[0]))
+        scale = torch.as_tensor(scale, dtype=torch.float32).reshape(-1)
+        if scale.shape != (self.features_dim,) or not bool(torch.all(scale > 0)):
+            raise ValueError(f"scale must be {self.features_dim} positive numbers, got {scale.tolist()}")
+        self.register_buffer("scale", scale)
+
+    def forward(self, observations):
+        return observations.flatten(1) / self.scale
+
 
 ODD_ACTIVATIONS = (nn.Tanh, nn.Identity, nn.Hardtanh, nn.Softsign, nn.Tanhshrink)
 
@@ -81,3 +104,5 @@ POLICIES = {
     "MirrorTD3Policy": (MirrorTD3Policy, ("td3",)),
 }
 """Policy names a hyperparameter file may use, with the algorithms each serves."""
+FEATURES_EXTRACTORS = {"ScaledObservation": ScaledObservation, "FlattenExtractor": FlattenExtractor}
+"""Features extractors a hyperparameter file may name."""

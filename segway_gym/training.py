@@ -100,6 +100,14 @@ def algorithm_kwargs(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
         if name not in ACTIVATIONS:
             raise ConfigError(f"policy_kwargs.activation_fn {name!r}: use one of {', '.join(ACTIVATIONS)}")
         policy_kwargs["activation_fn"] = getattr(torch.nn, ACTIVATIONS[name])
+    if "features_extractor_class" in policy_kwargs:
+        from segway_gym.symmetric import FEATURES_EXTRACTORS
+
+        name = policy_kwargs["features_extractor_class"]
+        if name not in FEATURES_EXTRACTORS:
+            raise ConfigError(f"policy_kwargs.features_extractor_class {name!r}: use one of "
+                              f"{', '.join(FEATURES_EXTRACTORS)}")
+        policy_kwargs["features_extractor_class"] = FEATURES_EXTRACTORS[name]
     if policy_kwargs:
         kwargs["policy_kwargs"] = policy_kwargs
     if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):

@@ -207,3 +207,31 @@ def test_mirror_policy_refuses_an_activation_that_is_not_odd():
     with pytest.raises(ValueError, match="activation_fn must be odd"):
         algorithm_class("ppo")(MirrorActorCriticPolicy, SegwaySB3VecEnv(num_envs=1), device="cpu",
                                policy_kwargs={"activation_fn": torch.nn.ReLU})
+
+
+def test_scaled_observation_keeps_the_zero_and_refuses_bad_scales():
+    import numpy as np
+    import torch
+    from gymnasium import spaces
+
+    from segway_gym.symmetric import ScaledObservation
+
+    space = spaces.Box(-np.inf, np.inf, (4,), np.float32)
+    extractor = ScaledObservation(space, scale=[0.1, 0.05, 0.2, 0.3])
+    obs = torch.tensor([[0.1, -0.05, 0.4, 0.0]])
+    torch.testing.assert_close(extractor(obs), torch.tensor([[1.0, -1.0, 2.0, 0.0]]))
+    torch.testing.assert_close(extractor(-obs), -extractor(obs))
+    for bad in ([1.0, 1.0, 1.0], [1.0, 0.0, 1.0, 1.0]):
+        with pytest.raises(ValueError, match="scale must be 4 positive numbers"):
+            ScaledObservation(space, scale=bad)
+
+
+def test_features_extractor_is_named_in_the_hyperparameters():
+    from segway_gym.symmetric import ScaledObservation
+    from segway_gym.training import ConfigError, algorithm_kwargs
+
+    kwargs = algorithm_kwargs({"policy_kwargs": {"features_extractor_class": "ScaledObservation",
+                                                 "features_extractor_kwargs": {"scale": [1, 1, 1, 1]}}}, "sac")
+    assert kwargs["policy_kwargs"]["features_extractor_class"] is ScaledObservation
+    with pytest.raises(ConfigError, match="features_extractor_class 'Nope'"):
+        algorithm_kwargs({"policy_kwargs": {"features_extractor_class": "Nope"}}, "sac")
