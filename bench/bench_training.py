@@ -6,8 +6,8 @@ For each run: the env steps and wall time until the periodic evaluation (20
 fixed-seed episodes) first meets the bar (100% success, return >= 0.99 x LQR,
 cost per step <= 1.5 x LQR), and the final ratios of best_model.zip to LQR on
 100 fixed-seed episodes (evaluate.py). Writes training.md (the table) and
-learning_curves.png (return against steps, mean and min-max band over seeds,
-with LQR's return).
+learning_curves.png (return and cost/LQR against steps, with the band over seeds
+and LQR's line).
 """
 
 from __future__ import annotations
@@ -55,7 +55,8 @@ def main() -> None:
                 history = list(csv.DictReader(handle))
             steps = np.array([float(r["timesteps"]) for r in history])
             returns = np.array([float(r["mean_return"]) for r in history])
-            curves.setdefault(algo, []).append((steps, returns))
+            cost_ratios = np.array([float(r["cost_ratio_to_lqr"]) for r in history])
+            curves.setdefault(algo, []).append((steps, returns, cost_ratios))
             # LQR's return on the same 20 evaluation starts, recovered from the logged ratio.
             lqr_returns.append(float(history[0]["mean_return"]) / float(history[0]["return_ratio_to_lqr"]))
             first = next((r for r in history if meets_bar(r)), None)
@@ -85,20 +86,31 @@ def main() -> None:
     (args.out / "training.md").write_text(table + "\n")
     print(table)
 
-    fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4.2), squeeze=False)
-    for ax, (algo, runs) in zip(axes[0], curves.items(), strict=True):
+    # Top: return, the task's own score. Bottom: cost per step over LQR's, log scale, where the
+    # last percent of return (and the bar) can be seen.
+    fig, axes = plt.subplots(2, len(curves), figsize=(6 * len(curves), 7.5), squeeze=False, sharex="col")
+    for column, (algo, runs) in enumerate(curves.items()):
         # Only where every seed has evaluations: no extrapolation before the first or after the last.
-        grid = np.linspace(max(steps[0] for steps, _ in runs), min(steps[-1] for steps, _ in runs), 100)
-        values = np.array([np.interp(grid, steps, returns) for steps, returns in runs])
-        ax.fill_between(grid, values.min(axis=0), values.max(axis=0), alpha=0.25,
-                        label=f"min–max over {len(runs)} seeds")
-        ax.plot(grid, values.mean(axis=0), label=f"{algo.upper()} mean")
-        ax.axhline(float(np.mean(lqr_returns)), color="black", linestyle="--", label="LQR (same starts)")
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("evaluation return (20 fixed-seed episodes)")
-        ax.set_title(f"{algo.upper()} on Segway-v0")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
+        grid = np.linspace(max(run[0][0] for run in runs), min(run[0][-1] for run in runs), 100)
+        for row, (index, label) in enumerate(((1, "evaluation return (20 fixed-seed episodes)"),
+                                              (2, "cost per step / LQR's (same episodes)"))):
+            ax = axes[row][column]
+            values = np.array([np.interp(grid, run[0], run[index]) for run in runs])
+            ax.fill_between(grid, values.min(axis=0), values.max(axis=0), alpha=0.25,
+                            label=f"min–max over {len(runs)} seeds")
+            ax.plot(grid, np.median(values, axis=0) if row else values.mean(axis=0),
+                    label=f"{algo.upper()} {'median' if row else 'mean'}")
+            if row:
+                ax.set_yscale("log")
+                ax.axhline(1.5, color="tab:red", linestyle=":", label="bar: 1.5 × LQR")
+                ax.axhline(1.0, color="black", linestyle="--", label="LQR")
+                ax.set_xlabel("env steps")
+            else:
+                ax.axhline(float(np.mean(lqr_returns)), color="black", linestyle="--", label="LQR (same starts)")
+                ax.set_title(f"{algo.upper()} on Segway-v0")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3, which="both" if row else "major")
+            ax.legend(loc="upper right" if row else "lower right")
     fig.tight_layout()
     fig.savefig(args.out / "learning_curves.png", dpi=110)
     print(f"wrote {args.out / 'training.md'} and {args.out / 'learning_curves.png'}")
