@@ -2,6 +2,7 @@
 Segway-v0:
   n_timesteps: 3.0e+4
   n_envs: 1
+  eval_freq: 2000   # SAC peaks and then drifts within 30k steps: evaluate often, keep the best
   # An odd actor (segway_gym.symmetric): zero torque at the upright at rest. It needs an odd
   # activation and observations whose zero is the upright, so a fixed scale, not VecNormalize.
   policy: MirrorSACPolicy
