@@ -11,11 +11,15 @@ a = a(0) - K·s near the upright. LQR is always printed as the reference.
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 
-from segway_gym import policies
 from segway_gym.task import STATE_NAMES
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from evaluate import resolve_policies  # noqa: E402  (evaluate.py's own reading of POLICY arguments)
 
 
 def linearise(policy, step: float = 1e-3) -> tuple[float, np.ndarray]:
@@ -30,11 +34,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
     args = parser.parse_args()
-    names = ["lqr", *(p for p in args.policies if p != "lqr")]
+    # As in evaluate.py: models on the task they were trained on, LQR designed for that same task.
+    _, resolved, _ = resolve_policies(["lqr", *(p for p in args.policies if p != "lqr")], {}, None, seed=0)
     print(f"{'policy':>40}  {'a(0)':>8}  " + "  ".join(f"K_{n:<7}" for n in STATE_NAMES))
-    for name in names:
-        policy = (policies.baseline(name, {}) if name in policies.BASELINES
-                  else policies.load_model(name, policies.model_settings(policies.check_model_file(name), None)[1]))
+    for name, policy in resolved.items():
         rest, gain = linearise(policy)
         print(f"{name[-40:]:>40}  {rest:8.4f}  " + "  ".join(f"{k:9.3f}" for k in gain))
 
