@@ -1,0 +1,41 @@
+"""What discounting and shaped weights cost: the LQR gain optimal for (weights, gamma), scored on the default cost.
+
+    python bench/discounted_lqr.py
+
+The discounted problem is LQR on sqrt(gamma)·(Ad, Bd). Each gain runs on evaluate.py's 100 starts
+(seed 0) and its cost per step is divided by the default, undiscounted LQR's. This is the best a
+policy trained with those weights and that gamma can hope for on Segway-v0's own cost.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from segway_gym import evaluation
+from segway_gym.controllers import LinearStateFeedback, lqr_design
+from segway_gym.task import SegwayTask
+
+
+def discounted_gain(design, gamma: float) -> np.ndarray:
+    a, b = np.sqrt(gamma) * design.ad, np.sqrt(gamma) * design.bd
+    p = scipy.linalg.solve_discrete_are(a, b, design.q, design.r)
+    return np.linalg.solve(design.r + b.T @ p @ b, b.T @ p @ a).reshape(4)
+
+
+def main() -> None:
+    starts = evaluation.start_states({}, 100, 0)
+
+    def cost(gain) -> float:
+        return evaluation.summarize(evaluation.rollout(LinearStateFeedback(gain), {}, starts))["mean_cost"]
+
+    reference = cost(lqr_design().gain)
+    print("| position, velocity weight | gamma | cost / LQR on the default cost |\n|---|---|---|")
+    for weight in (0.1, 1.0, 3.0):
+        design = lqr_design(SegwayTask.from_kwargs(position_weight=weight, velocity_weight=weight))
+        for gamma in (0.98, 0.99, 0.995, 1.0):
+            print(f"| {weight} | {gamma} | {cost(discounted_gain(design, gamma)) / reference:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
