@@ -17,7 +17,8 @@ import time
 import numpy as np
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
-from segway_gym import SegwayParams, SegwayVectorEnv, physics
+from segway_gym import SegwayParams, SegwayVectorEnv
+from segway_gym.sim import physics
 
 
 def rate(step, n: int, seconds: float) -> float:
@@ -50,7 +51,7 @@ def main() -> None:
         state = rng.uniform(-0.1, 0.1, (4, n))
         torque = rng.uniform(-10, 10, n)
         if segway.backend == "numba":
-            from segway_gym import kernels
+            from segway_gym.envs import kernels
 
             params_tuple = kernels.as_tuple(params, kernels.ParamsTuple)
 

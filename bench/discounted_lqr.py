@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from segway_gym import evaluation
-from segway_gym.controllers import LinearStateFeedback, lqr_design
-from segway_gym.task import SegwayTask
+from segway_gym.control import evaluation
+from segway_gym.control.controllers import LinearStateFeedback, lqr_design
+from segway_gym.envs.task import SegwayTask
 
 
 def discounted_gain(design, gamma: float) -> np.ndarray:

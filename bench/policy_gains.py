@@ -11,15 +11,11 @@ a = a(0) - K·s near the upright. LQR is always printed as the reference.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-from segway_gym.task import STATE_NAMES
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from evaluate import resolve_policies  # noqa: E402  (evaluate.py's own reading of POLICY arguments)
+from segway_gym.cli.evaluate import resolve_policies  # evaluate.py's own reading of POLICY arguments
+from segway_gym.envs.task import STATE_NAMES
 
 
 def linearise(policy, step: float = 1e-3) -> tuple[float, np.ndarray]:

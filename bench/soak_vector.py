@@ -13,7 +13,8 @@ import os
 
 import numpy as np
 
-from segway_gym import SegwayVectorEnv, controllers
+from segway_gym import SegwayVectorEnv
+from segway_gym.control import controllers
 
 
 def rss_mib() -> float:

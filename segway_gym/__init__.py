@@ -10,15 +10,14 @@ Importing this package registers ``Segway-v0``::
 
 from gymnasium.envs.registration import register, registry
 
+from segway_gym.envs.reward import RewardWeights
 from segway_gym.envs.segway import SegwayEnv
+from segway_gym.envs.task import MAX_EPISODE_STEPS
 from segway_gym.envs.vector import SegwayVectorEnv
-from segway_gym.params import SegwayParams
-from segway_gym.reward import RewardWeights
+from segway_gym.sim.params import SegwayParams
 
 __version__ = "0.1.0"
 __all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "RewardWeights", "__version__"]
-
-MAX_EPISODE_STEPS = 1000
 
 if "Segway-v0" not in registry:
     register(

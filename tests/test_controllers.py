@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from segway_gym import controllers, evaluation, physics
-from segway_gym.task import SegwayTask
+from segway_gym.control import controllers, evaluation
+from segway_gym.envs.task import SegwayTask
+from segway_gym.sim import physics
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"dt": 0.02}, {"tilt_weight": 1.0, "torque_weight": 1.0},

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import segway_gym
-from segway_gym import SegwayEnv, SegwayParams, physics
+from segway_gym import SegwayEnv, SegwayParams
+from segway_gym.sim import physics
 from tests.strategies import params as params_strategy
 
 

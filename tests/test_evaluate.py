@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from segway_gym import evaluation, policies
+from segway_gym.control import baselines, evaluation
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -97,9 +97,9 @@ def test_settling_time_and_metrics_on_a_known_trajectory():
 
 
 def test_cost_terms_add_up_to_the_mean_cost():
-    from segway_gym.reward import COST_TERMS
+    from segway_gym.envs.reward import COST_TERMS
 
     starts = evaluation.start_states({}, 8, seed=3)
-    metrics = evaluation.summarize(evaluation.rollout(policies.baseline("lqr", {}), {}, starts, max_steps=200))
+    metrics = evaluation.summarize(evaluation.rollout(baselines.baseline("lqr", {}), {}, starts, max_steps=200))
     assert all(metrics[term] >= 0 for term in COST_TERMS)
     assert sum(metrics[term] for term in COST_TERMS) == pytest.approx(metrics["mean_cost"], rel=1e-9)

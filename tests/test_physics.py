@@ -7,7 +7,8 @@ import pytest
 import scipy.integrate
 import sympy as sp
 
-from segway_gym import SegwayParams, physics
+from segway_gym import SegwayParams
+from segway_gym.sim import physics
 
 RNG = np.random.default_rng(1234)
 

@@ -163,7 +163,7 @@ def test_bad_yaml_is_a_clear_error(tmp_path):
 
 
 def test_linear_schedule_and_policy_kwargs_are_built():
-    from segway_gym.training import algorithm_kwargs
+    from segway_gym.rl.training import algorithm_kwargs
 
     kwargs = algorithm_kwargs({"learning_rate": "lin_1e-3", "n_timesteps": 5, "normalize": True,
                                "policy_kwargs": {"activation_fn": "tanh", "net_arch": [8]}}, "ppo")
@@ -180,9 +180,9 @@ def test_mirror_policies_are_odd_and_stay_odd_through_training(algo, policy):
     import numpy as np
     import torch
 
-    from segway_gym.policies import algorithm_class
-    from segway_gym.sb3 import SegwaySB3VecEnv
-    from segway_gym.symmetric import POLICIES
+    from segway_gym.rl.models import algorithm_class
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
+    from segway_gym.rl.symmetric import POLICIES
 
     kwargs = {"learning_starts": 50, "batch_size": 32} if algo in ("sac", "td3") else {"n_steps": 64}
     model = algorithm_class(algo)(POLICIES[policy][0], SegwaySB3VecEnv(num_envs=1, seed=0), seed=0, device="cpu",
@@ -200,9 +200,9 @@ def test_mirror_policies_are_odd_and_stay_odd_through_training(algo, policy):
 def test_mirror_policy_refuses_an_activation_that_is_not_odd():
     import torch
 
-    from segway_gym.policies import algorithm_class
-    from segway_gym.sb3 import SegwaySB3VecEnv
-    from segway_gym.symmetric import MirrorActorCriticPolicy
+    from segway_gym.rl.models import algorithm_class
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
+    from segway_gym.rl.symmetric import MirrorActorCriticPolicy
 
     with pytest.raises(ValueError, match="activation_fn must be odd"):
         algorithm_class("ppo")(MirrorActorCriticPolicy, SegwaySB3VecEnv(num_envs=1), device="cpu",
@@ -214,7 +214,7 @@ def test_scaled_observation_keeps_the_zero_and_refuses_bad_scales():
     import torch
     from gymnasium import spaces
 
-    from segway_gym.symmetric import ScaledObservation
+    from segway_gym.rl.symmetric import ScaledObservation
 
     space = spaces.Box(-np.inf, np.inf, (4,), np.float32)
     extractor = ScaledObservation(space, scale=[0.1, 0.05, 0.2, 0.3])
@@ -227,8 +227,8 @@ def test_scaled_observation_keeps_the_zero_and_refuses_bad_scales():
 
 
 def test_features_extractor_is_named_in_the_hyperparameters():
-    from segway_gym.symmetric import ScaledObservation
-    from segway_gym.training import ConfigError, algorithm_kwargs
+    from segway_gym.rl.symmetric import ScaledObservation
+    from segway_gym.rl.training import ConfigError, algorithm_kwargs
 
     kwargs = algorithm_kwargs({"policy_kwargs": {"features_extractor_class": "ScaledObservation",
                                                  "features_extractor_kwargs": {"scale": [1, 1, 1, 1]}}}, "sac")

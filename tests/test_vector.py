@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from segway_gym import SegwayEnv, SegwayVectorEnv, controllers
+from segway_gym import SegwayEnv, SegwayVectorEnv
+from segway_gym.control import controllers
 
 
 def make(n=4, **kwargs):
@@ -158,7 +159,7 @@ def test_render_returns_one_frame_or_a_grid():
 def test_sb3_vecenv_semantics():
     from stable_baselines3.common.vec_env import VecEnv
 
-    from segway_gym.sb3 import SegwaySB3VecEnv
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
     venv = SegwaySB3VecEnv(num_envs=4, seed=0, max_episode_steps=20)
     assert isinstance(venv, VecEnv)
@@ -185,7 +186,7 @@ def test_sb3_vecenv_under_vecnormalize_and_vecmonitor_trains_ppo():
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from segway_gym.sb3 import SegwaySB3VecEnv
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
     venv = VecNormalize(VecMonitor(SegwaySB3VecEnv(num_envs=8, seed=0)))
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0)

@@ -11,10 +11,10 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from segway_gym import physics
-from segway_gym.params import SegwayParams
-from segway_gym.reward import cost_terms, reward_from_cost
-from segway_gym.task import SegwayTask, check_render_mode, is_terminal
+from segway_gym.envs.reward import cost_terms, reward_from_cost
+from segway_gym.envs.task import SegwayTask, check_render_mode, is_terminal
+from segway_gym.sim import physics
+from segway_gym.sim.params import SegwayParams
 
 
 def action_to_float(action) -> float:
@@ -45,7 +45,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     the goal is to keep the body up and the machine near the origin. The physics
     is the planar Lagrange model of ``shared/seed/segway_lagrange.md`` (eq. 1.28),
     ``q_ddot = M(q)^-1 f(q, q_dot, u)``, integrated with classic RK4; the
-    formulas live in :mod:`segway_gym.physics` as pure functions.
+    formulas live in :mod:`segway_gym.sim.physics` as pure functions.
 
     ## Action Space
 
@@ -75,7 +75,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     ``tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·x²
     + velocity_weight·x_dot² + torque_weight·a²`` on the state after the step
     and the clipped action a. The cost is what LQR minimises, so RL agents and
-    the LQR baseline (:mod:`segway_gym.controllers`) are scored on one scale.
+    the LQR baseline (:mod:`segway_gym.control.controllers`) are scored on one scale.
     With the defaults every step's reward lies in [0, 1]; a 1000-step episode
     that never tilts scores close to 1000.
 
@@ -105,14 +105,14 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     env = gym.make("Segway-v0", render_mode="rgb_array", dt=0.01, tilt_weight=10.0)
     ```
 
-    * ``params``: :class:`~segway_gym.params.SegwayParams` or a dict of its
+    * ``params``: :class:`~segway_gym.sim.params.SegwayParams` or a dict of its
       fields; the machine (default: a full-size Segway with rider).
     * ``dt``: seconds per ``step`` (default 0.01); the torque is held for dt.
     * ``substeps``: RK4 steps per ``step`` (default 1).
     * ``alive_bonus`` (1.0), ``tilt_weight`` (10.0), ``tilt_rate_weight`` (0.1),
       ``position_weight`` (0.1), ``velocity_weight`` (0.1), ``torque_weight``
       (0.1), ``max_cost`` (1.0): the reward, see Rewards and
-      :class:`~segway_gym.reward.RewardWeights`.
+      :class:`~segway_gym.envs.reward.RewardWeights`.
     * ``tilt_limit``: rad, |phi| beyond it terminates (default 0.5).
     * ``track_limit``: m, |x| beyond it terminates (default 3.0).
     * ``reset_noise``: one bound for all four state variables or four bounds
@@ -125,7 +125,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: Initial version: eq. 1.28 with RK4, the default machine of
-      :class:`~segway_gym.params.SegwayParams`, the bounded LQR-shaped reward.
+      :class:`~segway_gym.sim.params.SegwayParams`, the bounded LQR-shaped reward.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -240,7 +240,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._state is None:
             raise ResetNeeded("Call reset() before render().")
         if self._renderer is None:
-            from segway_gym.rendering import SegwayRenderer
+            from segway_gym.envs.rendering import SegwayRenderer
 
             self._renderer = SegwayRenderer(self._params, self._track_limit, self.metadata["render_fps"])
         self._renderer.draw(self._state, self._last_torque, self._elapsed_steps * self.task.dt)

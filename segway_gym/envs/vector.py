@@ -11,10 +11,10 @@ from gymnasium.error import DependencyNotInstalled, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from segway_gym import physics
-from segway_gym.params import SegwayParams
-from segway_gym.reward import COST_TERMS, cost_terms, reward_from_cost
-from segway_gym.task import SegwayTask, check_render_mode, is_terminal, positive_int
+from segway_gym.envs.reward import COST_TERMS, cost_terms, reward_from_cost
+from segway_gym.envs.task import SegwayTask, check_render_mode, is_terminal, positive_int
+from segway_gym.sim import physics
+from segway_gym.sim.params import SegwayParams
 
 BACKENDS = ("auto", "numpy", "numba")
 AUTO_NUMBA_MIN_ENVS = 256
@@ -39,7 +39,7 @@ class SegwayVectorEnv(VectorEnv):
 
     Each env is the MDP of :class:`~segway_gym.envs.SegwayEnv`, built from the
     same keyword arguments and stepped by the same functions of
-    :mod:`segway_gym.physics` (here with numpy's ``sin``/``cos``), so env i
+    :mod:`segway_gym.sim.physics` (here with numpy's ``sin``/``cos``), so env i
     follows a single ``SegwayEnv`` to float round-off given the same start
     and actions.
 
@@ -55,7 +55,7 @@ class SegwayVectorEnv(VectorEnv):
 
     * ``backend``: ``"numpy"`` evaluates the physics functions on arrays;
       ``"numba"`` runs the same functions compiled, in parallel over the cores
-      (:mod:`segway_gym.kernels`, needs ``segway-gym[fast]``); ``"auto"``
+      (:mod:`segway_gym.envs.kernels`, needs ``segway-gym[fast]``); ``"auto"``
       (default) takes numba when it is installed and ``num_envs >= 256``,
       where it pays for its import (~0.5 s). Both give the same numbers.
 
@@ -96,7 +96,7 @@ class SegwayVectorEnv(VectorEnv):
 
         self.backend = _resolve_backend(backend, self.num_envs)
         if self.backend == "numba":
-            from segway_gym import kernels
+            from segway_gym.envs import kernels
 
             self._kernels = kernels
             self._params_tuple = kernels.as_tuple(self.task.params, kernels.ParamsTuple)
@@ -228,7 +228,7 @@ class SegwayVectorEnv(VectorEnv):
             return None
         if self._state is None:
             raise ResetNeeded("Call reset() before render().")
-        from segway_gym.rendering import SegwayRenderer
+        from segway_gym.envs.rendering import SegwayRenderer
 
         shown = min(self.num_envs, 16)
         columns = int(np.ceil(np.sqrt(shown)))

@@ -10,7 +10,7 @@ matplotlib.use("Agg")  # files only; no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from segway_gym.evaluation import Rollouts  # noqa: E402
+from segway_gym.control.evaluation import Rollouts  # noqa: E402
 
 
 def trajectories(rollouts: dict[str, Rollouts], episode: int, path: Path) -> None:

@@ -1,9 +1,7 @@
-"""Policies by name or path, as evaluate.py's command line names them.
+"""Loading SB3 models written by train.py as batch policies, with their VecNormalize statistics.
 
-* ``lqr``, ``pid`` (the PD controller: a PID without integral action), ``zero``, ``random``;
-* the path of an SB3 ``.zip`` written by train.py. Its algorithm comes from the
-  run folder's ``config.yml`` (or ``algo=``), its VecNormalize statistics from
-  the same folder when there are any.
+A model's algorithm comes from its run folder's ``config.yml`` (or ``algo=``),
+its VecNormalize statistics from the same folder when there are any.
 
 SB3 ``.zip`` files hold pickled Python objects: loading an untrusted one can run
 arbitrary code. Load only models you trust.
@@ -16,33 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from segway_gym import controllers, runs
-from segway_gym.evaluation import Policy
-from segway_gym.task import SegwayTask
+from segway_gym.control.baselines import PolicyError
+from segway_gym.rl import runs
 
-BASELINES = ("lqr", "pid", "zero", "random")
 ALGORITHMS = ("ppo", "sac", "td3", "a2c")
-
-
-class PolicyError(Exception):
-    """An expected mistake in a policy argument; its message is one line for the user."""
-
-
-def unknown_policy(name: str) -> PolicyError:
-    return PolicyError(f"unknown policy {name!r}: use one of {', '.join(BASELINES)} or the path of an SB3 .zip")
-
-
-def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
-    task = SegwayTask.from_kwargs(**env_kwargs)
-    if name == "lqr":
-        return controllers.lqr(task)
-    if name == "pid":
-        return controllers.pd(task)
-    if name == "zero":
-        return controllers.ZeroPolicy()
-    if name == "random":
-        return controllers.RandomPolicy(seed)
-    raise unknown_policy(name)
 
 
 def algorithm_class(algo: str):
@@ -101,7 +76,7 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> S
         raise PolicyError(
             f"{path}: cannot be loaded as a {algo.upper()} model ({type(error).__name__}: {error})") from None
 
-    from segway_gym.sb3 import SegwaySB3VecEnv
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
     probe = SegwaySB3VecEnv(num_envs=1, **env_kwargs)
     if model.observation_space.shape != probe.observation_space.shape:

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 
-from segway_gym.params import SegwayParams
+from segway_gym.sim.params import SegwayParams
 
 _INSTALL_HINT = 'pygame is not installed, run `pip install "segway-gym[render]"` (or `pip install pygame`)'
 

@@ -29,10 +29,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from segway_gym import evaluation, runs
-from segway_gym.policies import ALGORITHMS, SB3Policy, algorithm_class, baseline
+from segway_gym.control import evaluation
+from segway_gym.control.baselines import baseline
+from segway_gym.rl import runs
+from segway_gym.rl.models import ALGORITHMS, SB3Policy, algorithm_class
 
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
                "train_env_kwargs")
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
@@ -101,7 +103,7 @@ def algorithm_kwargs(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
             raise ConfigError(f"policy_kwargs.activation_fn {name!r}: use one of {', '.join(ACTIVATIONS)}")
         policy_kwargs["activation_fn"] = getattr(torch.nn, ACTIVATIONS[name])
     if "features_extractor_class" in policy_kwargs:
-        from segway_gym.symmetric import FEATURES_EXTRACTORS
+        from segway_gym.rl.symmetric import FEATURES_EXTRACTORS
 
         name = policy_kwargs["features_extractor_class"]
         if name not in FEATURES_EXTRACTORS:
@@ -132,7 +134,7 @@ def _action_noise(spec):
 
 def resolve_policy(name: str, algo: str, normalize) -> Any:
     """The ``policy`` a hyperparameter file names: one of SB3's for ``algo``, or a mirror-symmetric one."""
-    from segway_gym.symmetric import POLICIES
+    from segway_gym.rl.symmetric import POLICIES
 
     if name in POLICIES:
         policy_class, algos = POLICIES[name]
@@ -176,7 +178,7 @@ def _make_vec_env(env_id, env_kwargs, n_envs, seed, vec_env, monitor_dir):
     if vec_env == "batched":
         if env_id != "Segway-v0":
             raise ConfigError("--vec-env batched serves Segway-v0 only; use dummy or subproc for other envs")
-        from segway_gym.sb3 import SegwaySB3VecEnv
+        from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
         venv = SegwaySB3VecEnv(num_envs=n_envs, seed=seed, **env_kwargs)
         return VecMonitor(venv, filename=str(monitor_dir / "monitor.csv"))

@@ -2,7 +2,7 @@
 
 Needs stable-baselines3 (``pip install "segway-gym[train]"``)::
 
-    from segway_gym.sb3 import SegwaySB3VecEnv
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
     venv = SegwaySB3VecEnv(num_envs=16, seed=0)
     model = stable_baselines3.PPO("MlpPolicy", venv)
 """

@@ -1,7 +1,7 @@
 """Paired, batched evaluation of policies on Segway-v0, and the metrics evaluate.py reports.
 
 A policy here is any callable from a (N, 4) float32 batch of observations to
-(N, 1) actions: the controllers of :mod:`segway_gym.controllers` or a wrapped
+(N, 1) actions: the controllers of :mod:`segway_gym.control.controllers` or a wrapped
 SB3 model. All N episodes run at once in one :class:`SegwayVectorEnv`, from
 start states drawn from the seed, so every policy meets the same starts.
 """
@@ -13,10 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from segway_gym import MAX_EPISODE_STEPS
+from segway_gym.envs.reward import COST_TERMS
+from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
 from segway_gym.envs.vector import SegwayVectorEnv
-from segway_gym.reward import COST_TERMS
-from segway_gym.task import SegwayTask
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -100,7 +99,7 @@ def settling_times(rollouts: Rollouts, band: float = SETTLING_BAND) -> np.ndarra
 def summarize(rollouts: Rollouts) -> dict[str, float]:
     """The metrics of :data:`METRICS` over a batch of episodes, and the per-step mean of each cost term.
 
-    The cost terms (``cost_tilt``, ``cost_position``, ...: :data:`~segway_gym.reward.COST_TERMS`) add
+    The cost terms (``cost_tilt``, ``cost_position``, ...: :data:`~segway_gym.envs.reward.COST_TERMS`) add
     up to ``mean_cost`` and show where a policy pays: a policy that parks away from x = 0, say,
     pays in ``cost_position``.
     """

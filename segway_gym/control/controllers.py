@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from segway_gym import physics
-from segway_gym.task import SegwayTask
+from segway_gym.envs.task import SegwayTask
+from segway_gym.sim import physics
 
 
 def _as_batch(observation) -> tuple[np.ndarray, bool]:

@@ -1,8 +1,8 @@
 """Optional compiled batch kernels: the functions of physics.py and reward.py, compiled by numba.
 
 Nothing here restates a formula. numba's ``register_jitable`` lets compiled code
-call the plain Python functions of :mod:`segway_gym.physics` and
-:mod:`segway_gym.reward` as they are, with their default ``math.sin`` and
+call the plain Python functions of :mod:`segway_gym.sim.physics` and
+:mod:`segway_gym.envs.reward` as they are, with their default ``math.sin`` and
 ``math.cos``; the loops below apply them env by env, in parallel over the
 cores, which fuses the four RK4 stages into one pass over memory. The numpy
 path of :class:`~segway_gym.envs.SegwayVectorEnv` stays the reference, and the
@@ -21,8 +21,9 @@ from typing import NamedTuple
 import numba
 from numba.extending import register_jitable
 
-from segway_gym import physics, task
-from segway_gym import reward as reward_module
+from segway_gym.envs import reward as reward_module
+from segway_gym.envs import task
+from segway_gym.sim import physics
 
 for _function in (physics.mass_matrix, physics.forcing, physics.accelerations, physics.state_derivative,
                   physics.rk4_step, physics.integrate, physics.kinetic_energy, physics.potential_energy,

@@ -13,10 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from segway_gym.params import SegwayParams
-from segway_gym.reward import RewardWeights
+from segway_gym.envs.reward import RewardWeights
+from segway_gym.sim.params import SegwayParams
 
 STATE_NAMES = ("x", "phi", "x_dot", "phi_dot")
+
+MAX_EPISODE_STEPS = 1000
+"""Steps per episode of the registered envs (10 s at the default dt); gym.make's TimeLimit."""
 
 
 def _positive(name: str, value) -> float:

@@ -5,7 +5,7 @@ cost = tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·x²
 reward = alive_bonus - min(cost, max_cost)
 
 Near the upright the reward is exactly ``alive_bonus`` minus the quadratic form
-x^T Q x + a^T R a, so the LQR controller of :mod:`segway_gym.controllers`,
+x^T Q x + a^T R a, so the LQR controller of :mod:`segway_gym.control.controllers`,
 built from these same weights, optimises what RL agents are paid for. Capping
 the cost keeps every step's reward inside [alive_bonus - max_cost, alive_bonus].
 With the defaults (max_cost = alive_bonus = 1) the reward lies in [0, 1], so

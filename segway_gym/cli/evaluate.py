@@ -1,0 +1,239 @@
+"""Benchmark policies on Segway-v0 against LQR, on the same fixed-seed starts.
+
+    python evaluate.py lqr pid zero random --episodes 100 --seed 0 --out results/
+    python evaluate.py runs/ppo/best_model.zip lqr --out results/
+
+A POLICY is ``lqr``, ``pid``, ``zero``, ``random`` or the path of an SB3 model
+``.zip`` written by train.py (its algorithm comes from the run folder's
+config.yml or --algo; its VecNormalize statistics are applied when the folder
+has them). SB3 .zip files are pickles: loading an untrusted one can run code.
+
+With --out DIR it writes results.json, results.csv, results.md and the plots
+trajectories.png, returns.png and region_of_attraction.png (and with --video,
+one GIF per policy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
+
+ENV_ID = "Segway-v0"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("policies", nargs="+", metavar="POLICY")
+    parser.add_argument("--episodes", type=int, default=100, help="paired episodes per policy (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the start states (default 0)")
+    parser.add_argument("--out", type=Path, help="folder for results.{json,csv,md} and the plots")
+    parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE",
+                        help="Segway-v0 keyword arguments, e.g. tilt_weight:5 dt:0.02")
+    parser.add_argument("--algo", help="algorithm of the .zip models when no config.yml says it")
+    parser.add_argument("--roa-grid", type=int, default=41, help="grid points per axis of the region of attraction")
+    parser.add_argument("--roa-max-rate", type=float, default=2.5, help="rad/s: the grid spans ±this tilt rate")
+    parser.add_argument("--no-plots", action="store_true", help="write tables only")
+    parser.add_argument("--video", action="store_true", help="write a GIF of episode 0 for each policy to --out")
+    return parser
+
+
+def policy_name(spec: str, taken: set[str]) -> str:
+    name = Path(spec).stem if spec.endswith(".zip") else spec
+    base, n = name, 2
+    while name in taken:
+        name, n = f"{base}_{n}", n + 1
+    return name
+
+
+def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed: int):
+    """(env_kwargs, {name: policy}) for the command line's POLICY arguments."""
+    from segway_gym.control import baselines
+    from segway_gym.rl import models
+
+    env_kwargs = dict(cli_kwargs)
+    model_specs = [s for s in specs if s.endswith(".zip") or os.sep in s]
+    for spec in specs:
+        if spec not in baselines.BASELINES and spec not in model_specs:
+            raise baselines.unknown_policy(spec)
+    for spec in model_specs:
+        models.check_model_file(spec)
+    if model_specs:
+        # Models are scored on the task they were trained on, unless the command line overrides it.
+        _, saved = models.model_settings(Path(model_specs[0]), algo)
+        env_kwargs = {**saved, **cli_kwargs}
+    from segway_gym.envs.task import SegwayTask
+
+    SegwayTask.from_kwargs(**env_kwargs)  # validate once, before anything runs
+    resolved, model_names = {}, set()
+    for spec in specs:
+        name = policy_name(spec, set(resolved))
+        if spec in model_specs:
+            resolved[name] = models.load_model(spec, env_kwargs, algo)
+            model_names.add(name)
+        else:
+            resolved[name] = baselines.baseline(spec, env_kwargs, seed)
+    return env_kwargs, resolved, model_names
+
+
+def evaluate(args) -> dict:
+    from tqdm import tqdm
+
+    from segway_gym.control import baselines, evaluation
+    from segway_gym.envs.task import MAX_EPISODE_STEPS
+    from segway_gym.rl.training import parse_overrides
+
+    env_kwargs, resolved, model_names = resolve_policies(args.policies, parse_overrides(args.env_kwargs),
+                                                         args.algo, args.seed)
+    starts = evaluation.start_states(env_kwargs, args.episodes, args.seed)
+    to_run = dict(resolved)
+    if model_names and "lqr" not in to_run:
+        to_run["lqr"] = baselines.baseline("lqr", env_kwargs)  # the reference for the ratios
+    rollouts = {}
+    with tqdm(total=len(to_run) * MAX_EPISODE_STEPS, desc="episodes", unit="step", leave=False,
+              disable=None) as bar:
+        for name, policy in to_run.items():
+            bar.set_postfix_str(name)
+            rollouts[name] = evaluation.rollout(policy, env_kwargs, starts, progress=bar.update)
+            bar.n = (list(to_run).index(name) + 1) * MAX_EPISODE_STEPS
+            bar.refresh()
+    metrics = {name: evaluation.summarize(r) for name, r in rollouts.items()}
+    for name in model_names:
+        metrics[name] = evaluation.add_lqr_ratios(metrics[name], metrics["lqr"])
+    results = {
+        "env_id": ENV_ID,
+        "env_kwargs": env_kwargs,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "policies": {name: metrics[name] for name in resolved},
+    }
+    print_table(results)
+    if args.out is not None:
+        write_results(results, args.out)
+        if not args.no_plots:
+            write_plots(resolved, {n: rollouts[n] for n in resolved}, env_kwargs, args)
+        if args.video:
+            write_videos(resolved, env_kwargs, starts[0], args.out)
+        print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir() if p.is_file()))} to {args.out}/")
+    return results
+
+
+COLUMNS = [
+    ("success_rate", "success", "{:.0%}"), ("mean_return", "return", "{:.2f}"), ("std_return", "± std", "{:.2f}"),
+    ("mean_length", "length", "{:.0f}"), ("mean_cost", "cost/step", "{:.5f}"), ("rms_tilt", "RMS φ (rad)", "{:.4f}"),
+    ("rms_torque", "RMS u (N·m)", "{:.2f}"), ("max_abs_x", "max abs x (m)", "{:.3f}"),
+    ("settling_time", "settle (s)", "{:.2f}"), ("return_ratio_to_lqr", "return/LQR", "{:.4f}"),
+    ("cost_ratio_to_lqr", "cost/LQR", "{:.3f}"),
+]
+
+
+def _cells(metrics: dict) -> list[str]:
+    cells = []
+    for key, _, fmt in COLUMNS:
+        value = metrics.get(key)
+        cells.append("–" if value is None or (isinstance(value, float) and math.isnan(value)) else fmt.format(value))
+    return cells
+
+
+def print_table(results: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{results['env_id']}: {results['episodes']} episodes, seed {results['seed']}")
+    table.add_column("policy", style="bold")
+    for _, header, _ in COLUMNS:
+        table.add_column(header, justify="right")
+    for name, metrics in results["policies"].items():
+        table.add_row(name, *_cells(metrics))
+    Console(width=200).print(table)
+
+
+def write_results(results: dict, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "results.json", "w") as handle:
+        json.dump(results, handle, indent=2, allow_nan=True)
+    from segway_gym.envs.reward import COST_TERMS
+
+    keys = [key for key, _, _ in COLUMNS] + list(COST_TERMS)
+    with open(out / "results.csv", "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["policy", *keys])
+        for name, metrics in results["policies"].items():
+            writer.writerow([name, *(metrics.get(key, "") for key in keys)])
+    lines = [
+        f"# {results['env_id']}: {results['episodes']} episodes, seed {results['seed']}", "",
+        "| policy | " + " | ".join(header for _, header, _ in COLUMNS) + " |",
+        "|---" * (len(COLUMNS) + 1) + "|",
+    ]
+    lines += [f"| {name} | " + " | ".join(_cells(m)) + " |" for name, m in results["policies"].items()]
+    lines += ["", "Cost per step, term by term (they add up to cost/step):", "",
+              "| policy | " + " | ".join(term.removeprefix("cost_").replace("_", " ") for term in COST_TERMS) + " |",
+              "|---" * (len(COST_TERMS) + 1) + "|"]
+    lines += [f"| {name} | " + " | ".join(f"{m[term]:.5f}" if term in m else "–" for term in COST_TERMS) + " |"
+              for name, m in results["policies"].items()]
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+
+
+def write_plots(resolved, rollouts, env_kwargs, args) -> None:
+    from segway_gym.control import evaluation, plotting
+    from segway_gym.envs.task import SegwayTask
+
+    plotting.trajectories(rollouts, episode=0, path=args.out / "trajectories.png")
+    plotting.returns(rollouts, args.out / "returns.png")
+    tilt_limit = SegwayTask.from_kwargs(**env_kwargs).tilt_limit
+    tilts = np.linspace(-tilt_limit, tilt_limit, args.roa_grid)
+    rates = np.linspace(-args.roa_max_rate, args.roa_max_rate, args.roa_grid)
+    maps = {name: evaluation.region_of_attraction(policy, env_kwargs, tilts, rates)
+            for name, policy in resolved.items()}
+    plotting.regions_of_attraction(maps, tilts, rates, args.out / "region_of_attraction.png")
+
+
+def write_videos(resolved, env_kwargs, start, out: Path, every: int = 4) -> None:
+    """A GIF of one episode per policy, every ``every``-th frame (25 fps at the default dt)."""
+    import gymnasium as gym
+    import imageio.v2 as imageio
+
+    for name, policy in resolved.items():
+        env = gym.make(ENV_ID, render_mode="rgb_array", **env_kwargs)
+        obs, _ = env.reset(options={"state": start})
+        frames = [env.render()]
+        for step in range(1, env.spec.max_episode_steps + 1):
+            obs, _, terminated, truncated, _ = env.step(policy(obs[None])[0])
+            if step % every == 0 or terminated or truncated:
+                frames.append(env.render())
+            if terminated or truncated:
+                break
+        env.close()
+        imageio.mimsave(out / f"video_{name}.gif", frames, duration=every * env.unwrapped.dt, loop=0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be at least 1")
+    if args.video and args.out is None:
+        parser.error("--video needs --out")
+    from segway_gym.control.baselines import PolicyError
+
+    try:
+        evaluate(args)
+    except (PolicyError, ValueError, TypeError) as error:
+        print(f"evaluate.py: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"evaluate.py: error: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""The classical baseline policies by the names evaluate.py's command line gives them.
+
+* ``lqr``: :func:`segway_gym.control.controllers.lqr`, designed for the task;
+* ``pid``: the PD controller (a PID without integral action);
+* ``zero``: no torque; ``random``: uniform random actions.
+"""
+
+from __future__ import annotations
+
+from segway_gym.control import controllers
+from segway_gym.control.evaluation import Policy
+from segway_gym.envs.task import SegwayTask
+
+BASELINES = ("lqr", "pid", "zero", "random")
+
+
+class PolicyError(Exception):
+    """An expected mistake in a policy argument; its message is one line for the user."""
+
+
+def unknown_policy(name: str) -> PolicyError:
+    return PolicyError(f"unknown policy {name!r}: use one of {', '.join(BASELINES)} or the path of an SB3 .zip")
+
+
+def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
+    """The baseline ``name`` designed for the task of ``env_kwargs``; ``seed`` seeds ``random``."""
+    task = SegwayTask.from_kwargs(**env_kwargs)
+    if name == "lqr":
+        return controllers.lqr(task)
+    if name == "pid":
+        return controllers.pd(task)
+    if name == "zero":
+        return controllers.ZeroPolicy()
+    if name == "random":
+        return controllers.RandomPolicy(seed)
+    raise unknown_policy(name)
