@@ -1,28 +1,30 @@
 """segway-gym: a Gymnasium environment of a Segway (wheeled inverted pendulum).
 
-Importing this package registers ``Segway-v0``::
+Importing this package registers ``Segway-v0`` (the perfect machine) and
+``SegwayRobust-v0`` (an uncertain, noisy, slow and pushed one):
 
-    import gymnasium as gym
-    import segway_gym
+>>> import gymnasium as gym
+>>> import segway_gym
+>>> env = gym.make("Segway-v0")
+>>> robust = gym.make("SegwayRobust-v0")
+>>> robust.unwrapped.task.actuator.action_delay
+1
 
-    env = gym.make("Segway-v0")
+The physics, its symbols and every force added to the model are explained in
+``docs/physics.md``.
 """
 
-from gymnasium.envs.registration import register, registry
-
+from segway_gym.envs.registration import ENV_IDS, ROBUST_DEFAULTS, register_envs
 from segway_gym.envs.reward import RewardWeights
 from segway_gym.envs.segway import SegwayEnv
-from segway_gym.envs.task import MAX_EPISODE_STEPS
+from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
 from segway_gym.envs.vector import SegwayVectorEnv
+from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
 from segway_gym.sim.params import SegwayParams
 
-__version__ = "0.1.0"
-__all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "RewardWeights", "__version__"]
+__version__ = "0.2.0"
+__all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "SegwayTask", "RewardWeights", "MachineRandomization",
+           "SensorModel", "ActuatorModel", "PushModel", "ENV_IDS", "ROBUST_DEFAULTS", "MAX_EPISODE_STEPS",
+           "__version__"]
 
-if "Segway-v0" not in registry:
-    register(
-        id="Segway-v0",
-        entry_point="segway_gym.envs.segway:SegwayEnv",
-        vector_entry_point="segway_gym.envs.vector:SegwayVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
+register_envs()

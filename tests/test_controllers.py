@@ -23,7 +23,7 @@ def test_lqr_discretisation_matches_the_nonlinear_step_near_upright():
     task = SegwayTask()
     design = controllers.lqr_design(task)
     state, action = np.array([0.01, 1e-4, -1e-3, 2e-4]), 0.002
-    nonlinear = physics.integrate(tuple(state), action * task.params.max_torque, task.dt, 1, task.params)
+    nonlinear = physics.integrate(tuple(state), action * task.params.max_torque, task.dt, 1, physics.model(task.params))
     linear = design.ad @ state + design.bd[:, 0] * action
     np.testing.assert_allclose(nonlinear, linear, atol=1e-8)
 

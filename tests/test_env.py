@@ -45,7 +45,8 @@ def test_spaces_and_read_only_attributes():
     assert env.action_space == gym.spaces.Box(-1, 1, (1,), np.float32)
     assert env.observation_space.dtype == np.float32
     big = np.finfo(np.float32).max
-    np.testing.assert_array_equal(env.observation_space.high, np.array([4.0, 0.8, big, big], dtype=np.float32))
+    # No state is out of bounds, so every observation, a terminal one included, is inside the space.
+    np.testing.assert_array_equal(env.observation_space.high, np.full(4, big, dtype=np.float32))
     assert env.state is None
     obs, _ = env.reset(seed=3)
     assert env.state.dtype == np.float64 and env.state.shape == (4,)
@@ -66,10 +67,10 @@ def test_step_follows_the_physics_and_reports_torque_and_energy():
     start = [0.1, -0.05, 0.2, 0.3]
     env.reset(options={"state": start})
     obs, reward, terminated, truncated, info = env.step(np.array([0.25], dtype=np.float32))
-    expected = physics.integrate(tuple(start), 0.25 * p.max_torque, 0.01, 2, p)
+    expected = physics.integrate(tuple(start), 0.25 * p.max_torque, 0.01, 2, physics.model(p))
     np.testing.assert_array_equal(env.state, expected)
     assert info["torque"] == pytest.approx(0.25 * p.max_torque)
-    assert info["energy"] == pytest.approx(physics.mechanical_energy(expected, p))
+    assert info["energy"] == pytest.approx(physics.mechanical_energy(expected, physics.model(p)))
     terms = ["cost_tilt", "cost_tilt_rate", "cost_position", "cost_velocity", "cost_torque"]
     assert info["cost"] == pytest.approx(sum(info[t] for t in terms))
     w = env.task.weights
@@ -88,8 +89,8 @@ def test_actions_are_clipped():
     env.step(np.array([1.0]))
     np.testing.assert_array_equal(env.state, clipped)
     assert info["torque"] == env.params.max_torque
-    env.step(-3.0)  # a bare number is accepted too
-    assert env.unwrapped._last_torque == -env.params.max_torque
+    _, _, _, _, info = env.step(-3.0)  # a bare number is accepted too
+    assert info["torque"] == -env.params.max_torque
 
 
 @pytest.mark.parametrize("bad", [np.array([np.nan]), np.array([np.inf]), [-np.inf], np.zeros(2), "a", [[0.1]] * 2])

@@ -62,11 +62,13 @@ def test_mass_matrix_and_forcing_match_the_symbolic_derivation(lagrange_model):
                 p.body_mass, p.body_length, p.body_inertia, p.gravity)
         expected_mass = np.array(mass_fn(*args), dtype=float)
         expected_forcing = np.array(forcing_fn(*args), dtype=float).reshape(2)
-        m_xx, m_xphi, m_phiphi = physics.mass_matrix(phi, p)
+        m_xx, m_xphi, m_phiphi = physics.mass_matrix(phi, physics.model(p))
         np.testing.assert_allclose([[m_xx, m_xphi], [m_xphi, m_phiphi]], expected_mass, rtol=1e-12)
-        np.testing.assert_allclose(physics.forcing(phi, phi_dot, torque, p), expected_forcing, rtol=1e-12, atol=1e-9)
+        segway = physics.model(p)
+        np.testing.assert_allclose(physics.forcing(phi, phi_dot, torque, segway), expected_forcing,
+                                   rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(
-            physics.accelerations(phi, phi_dot, torque, p),
+            physics.accelerations(phi, phi_dot, torque, physics.model(p)),
             np.linalg.solve(expected_mass, expected_forcing), rtol=1e-9, atol=1e-9,
         )
 
@@ -75,13 +77,14 @@ def test_float_and_array_paths_agree():
     p = SegwayParams()
     states = RNG.uniform(-1, 1, size=(4, 100))
     torques = RNG.uniform(-200, 200, size=100)
-    batched = physics.rk4_step(tuple(states), torques, 0.01, p, np.sin, np.cos)
+    batched = physics.rk4_step(tuple(states), torques, 0.01, physics.model(p), np.sin, np.cos)
     for i in range(100):
-        single = physics.rk4_step(tuple(float(v) for v in states[:, i]), float(torques[i]), 0.01, p)
+        single = physics.rk4_step(tuple(float(v) for v in states[:, i]), float(torques[i]), 0.01, physics.model(p))
         np.testing.assert_allclose([b[i] for b in batched], single, rtol=0, atol=1e-12)
 
 
 def rollout(state, dt, steps, p, torque=0.0, substeps=1):
+    p = physics.model(p)
     trajectory = [state]
     for _ in range(steps):
         state = physics.integrate(state, torque, dt, substeps, p)
@@ -94,7 +97,7 @@ def test_energy_is_conserved_without_torque():
     p = SegwayParams()
     start = (0.0, math.pi - 0.8, 0.3, 0.5)
     trajectory = rollout(start, 0.01, 1000, p)
-    energies = np.array([physics.mechanical_energy(s, p) for s in trajectory])
+    energies = np.array([physics.mechanical_energy(s, physics.model(p)) for s in trajectory])
     scale = np.abs(energies).max()
     assert np.abs(energies - energies[0]).max() / scale < 1e-6
     assert np.ptp([s[1] for s in trajectory]) > 1.0  # it really swung
@@ -104,7 +107,7 @@ def test_energy_is_conserved_until_the_fall():
     p = SegwayParams()
     trajectory = rollout((0.0, 0.05, 0.0, 0.0), 0.01, 1000, p)
     fall = next(i for i, s in enumerate(trajectory) if abs(s[1]) > 1.5)
-    energies = np.array([physics.mechanical_energy(s, p) for s in trajectory[:fall]])
+    energies = np.array([physics.mechanical_energy(s, physics.model(p)) for s in trajectory[:fall]])
     assert np.abs(energies - energies[0]).max() / abs(energies[0]) < 1e-6
 
 
@@ -114,11 +117,11 @@ def test_power_balance_with_torque():
         p = random_params(RNG)
         state = np.array([RNG.uniform(-1, 1), RNG.uniform(-1.5, 1.5), RNG.uniform(-3, 3), RNG.uniform(-3, 3)])
         torque = RNG.uniform(-p.max_torque, p.max_torque)
-        derivative = np.array(physics.state_derivative(tuple(state), torque, p))
+        derivative = np.array(physics.state_derivative(tuple(state), torque, physics.model(p)))
         h = 1e-6
-        energy_rate = (physics.mechanical_energy(tuple(state + h * derivative), p)
-                       - physics.mechanical_energy(tuple(state - h * derivative), p)) / (2 * h)
-        power = physics.motor_power(tuple(state), torque, p)
+        energy_rate = (physics.mechanical_energy(tuple(state + h * derivative), physics.model(p))
+                       - physics.mechanical_energy(tuple(state - h * derivative), physics.model(p))) / (2 * h)
+        power = physics.motor_power(tuple(state), torque, physics.model(p))
         assert energy_rate == pytest.approx(power, rel=1e-5, abs=1e-5 * (1 + abs(power)))
 
 
@@ -126,9 +129,10 @@ def test_energy_change_over_a_trajectory_equals_the_work_done():
     p = SegwayParams()
     torque, dt, steps = 40.0, 0.001, 500
     trajectory = rollout((0.0, 0.1, 0.0, 0.0), dt, steps, p, torque)
-    power = np.array([physics.motor_power(s, torque, p) for s in trajectory])
+    power = np.array([physics.motor_power(s, torque, physics.model(p)) for s in trajectory])
     work = scipy.integrate.simpson(power, dx=dt)
-    change = physics.mechanical_energy(trajectory[-1], p) - physics.mechanical_energy(trajectory[0], p)
+    segway = physics.model(p)
+    change = physics.mechanical_energy(trajectory[-1], segway) - physics.mechanical_energy(trajectory[0], segway)
     assert change == pytest.approx(work, rel=1e-6)
 
 
@@ -137,7 +141,7 @@ def test_rk4_converges_at_fourth_order():
     start, torque, duration = (0.0, 0.3, 0.5, -0.4), 25.0, 1.0
 
     def rhs(_, y):
-        return physics.state_derivative(tuple(y), torque, p)
+        return physics.state_derivative(tuple(y), torque, physics.model(p))
 
     reference = scipy.integrate.solve_ivp(rhs, (0, duration), start, method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
     errors = []
@@ -151,8 +155,9 @@ def test_rk4_converges_at_fourth_order():
 def test_substeps_split_the_step():
     p = SegwayParams()
     state = (0.1, 0.2, -0.3, 0.4)
-    two = physics.integrate(state, 10.0, 0.02, 2, p)
-    manual = physics.rk4_step(physics.rk4_step(state, 10.0, 0.01, p), 10.0, 0.01, p)
+    segway = physics.model(p)
+    two = physics.integrate(state, 10.0, 0.02, 2, segway)
+    manual = physics.rk4_step(physics.rk4_step(state, 10.0, 0.01, segway), 10.0, 0.01, segway)
     assert two == manual
 
 
@@ -180,10 +185,10 @@ def test_linearisation_matches_finite_differences_of_the_dynamics():
     for j in range(4):
         e = np.zeros(4)
         e[j] = h
-        numeric_a[:, j] = (np.array(physics.state_derivative(tuple(e), 0.0, p))
-                           - np.array(physics.state_derivative(tuple(-e), 0.0, p))) / (2 * h)
-    numeric_b = (np.array(physics.state_derivative((0.0,) * 4, h, p))
-                 - np.array(physics.state_derivative((0.0,) * 4, -h, p))) / (2 * h)
+        numeric_a[:, j] = (np.array(physics.state_derivative(tuple(e), 0.0, physics.model(p)))
+                           - np.array(physics.state_derivative(tuple(-e), 0.0, physics.model(p)))) / (2 * h)
+    numeric_b = (np.array(physics.state_derivative((0.0,) * 4, h, physics.model(p)))
+                 - np.array(physics.state_derivative((0.0,) * 4, -h, physics.model(p)))) / (2 * h)
     np.testing.assert_allclose(a, numeric_a, rtol=1e-6, atol=1e-8)
     np.testing.assert_allclose(b[:, 0], numeric_b, rtol=1e-6, atol=1e-8)
 

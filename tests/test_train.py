@@ -140,7 +140,7 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
      (["--algo", "ppo", "--set", "normalize:true"], "needs raw observations"),
      (["--algo", "sac", "--set", "policy:MirrorSACPolicy", "policy_kwargs:{activation_fn: relu}"], "must be odd"),
      (["--algo", "ppo", "--set", "train_env_kwargs:[1]"], "train_env_kwargs must be a mapping"),
-     (["--algo", "ppo", "--set", "train_env_kwargs:{tilt_weight: -1}"], "tilt_weight must be non-negative"),
+     (["--algo", "ppo", "--set", "train_env_kwargs:{tilt_weight: -1}"], "tilt_weight must be a finite number in [0,"),
      (["--algo", "ppo", "--env-kwargs", "no_such_argument:1"], "unexpected keyword argument")],
 )
 def test_bad_arguments_get_clear_errors(args, message, tmp_path):

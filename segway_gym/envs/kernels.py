@@ -1,12 +1,18 @@
-"""Optional compiled batch kernels: the functions of physics.py and reward.py, compiled by numba.
+"""Optional compiled batch kernels: the functions of physics, disturbances and reward, compiled by numba.
 
 Nothing here restates a formula. numba's ``register_jitable`` lets compiled code
-call the plain Python functions of :mod:`segway_gym.sim.physics` and
-:mod:`segway_gym.envs.reward` as they are, with their default ``math.sin`` and
-``math.cos``; the loops below apply them env by env, in parallel over the
-cores, which fuses the four RK4 stages into one pass over memory. The numpy
+call the plain Python functions of :mod:`segway_gym.sim.physics`,
+:mod:`segway_gym.sim.disturbances` and :mod:`segway_gym.envs.reward` as they
+are, with their default ``math`` functions; the loops below apply them env by
+env, in parallel over the cores, which fuses the actuator, the push, the four
+RK4 stages, the sensor and the reward into two passes over memory. The numpy
 path of :class:`~segway_gym.envs.SegwayVectorEnv` stays the reference, and the
 tests check that both give the same numbers.
+
+Random numbers: :func:`standard_normals` draws from the env's own
+``numpy.random.Generator`` (numba reads its bit generator), and numba's
+Gaussian sampler gives exactly numpy's ``standard_normal`` stream, so both
+backends see the same noise, at a third of numpy's cost per draw.
 
 Needs ``pip install "segway-gym[fast]"``. Costs: importing numba (about 0.5 s)
 and compiling on first use (a few seconds, then loaded from numba's on-disk
@@ -15,74 +21,141 @@ cache, ``cache=True``).
 
 from __future__ import annotations
 
-import dataclasses
-from typing import NamedTuple
-
 import numba
 from numba.extending import register_jitable
 
 from segway_gym.envs import reward as reward_module
 from segway_gym.envs import task
-from segway_gym.sim import physics
+from segway_gym.sim import disturbances, physics
+from segway_gym.sim.params import ParamsTuple
 
-for _function in (physics.mass_matrix, physics.forcing, physics.accelerations, physics.state_derivative,
-                  physics.rk4_step, physics.integrate, physics.kinetic_energy, physics.potential_energy,
-                  physics.mechanical_energy, reward_module.cost_terms, reward_module.reward_from_cost,
-                  task.is_terminal):
+for _function in (physics.model, physics.mass_matrix, physics.forcing, physics.equations_of_motion,
+                  physics.accelerations, physics.state_derivative, physics.rk4_step, physics.rk4_stages,
+                  physics.integrate, physics.lag_profile, physics.integrate_lagged, physics.kinetic_energy,
+                  physics.potential_energy, physics.mechanical_energy, disturbances.sense, disturbances.motor_command,
+                  disturbances.push_at, reward_module.cost_terms, reward_module.total_cost,
+                  reward_module.reward_from_cost, task.is_terminal, task.in_bounds):
     register_jitable(_function)
 
-
-class ParamsTuple(NamedTuple):
-    wheel_mass: float
-    wheel_radius: float
-    wheel_inertia: float
-    body_mass: float
-    body_length: float
-    body_inertia: float
-    gravity: float
-    max_torque: float
+OBSERVATION_BOUND = task.OBSERVATION_BOUND
 
 
-class WeightsTuple(NamedTuple):
-    alive_bonus: float
-    tilt_weight: float
-    tilt_rate_weight: float
-    position_weight: float
-    velocity_weight: float
-    torque_weight: float
-    max_cost: float
+@register_jitable
+def machine_at(machines, i):
+    """Env i's ``(physics.Model, max_torque)`` from the (8, N) machines (rows in SegwayParams' field order)."""
+    params = ParamsTuple(machines[0, i], machines[1, i], machines[2, i], machines[3, i],
+                         machines[4, i], machines[5, i], machines[6, i], machines[7, i])
+    return physics.model(params), params.max_torque
 
 
-def as_tuple(frozen, tuple_type):
-    """A SegwayParams or RewardWeights as the namedtuple numba compiles attribute access on."""
-    return tuple_type(**dataclasses.asdict(frozen))
+@numba.njit(cache=True)
+def standard_normals(rng, out):
+    """Fill the 1-D ``out`` with standard normal draws from ``rng``, in order (one thread: a generator
+    has one stream)."""
+    for i in range(out.shape[0]):
+        out[i] = rng.standard_normal()
+
+
+@numba.njit(cache=True)
+def standard_normals_where(rng, out, where):
+    """Draw standard normals from ``rng`` into the rows of the (N, ...) ``out`` where ``where`` is True,
+    in order; the other rows keep their values."""
+    for i in range(out.shape[0]):
+        if where[i]:
+            for k in range(out.shape[1]):
+                out[i, k] = rng.standard_normal()
 
 
 @numba.njit(cache=True, parallel=True)
-def integrate(state, torque, dt, substeps, params):
-    """Advance the (4, N) float64 ``state`` in place by ``dt`` under per-env ``torque`` (N·m)."""
+def advance(state, action, segway, max_torque, dt, substeps, torque=None, machines=None, history=None, action_delay=0,
+            noise=None, torque_noise=0.0, pushes=None, steps=None, force=None, time_constant=None):
+    """One control step of every env, in place.
+
+    The models that are off are passed as None, and numba compiles them out of
+    the loop: the nominal step reads and writes nothing but the state and the
+    action, a loop shape that LLVM vectorises (four envs per instruction, about
+    twice as fast). Any model on makes the loop scalar.
+
+    * ``segway``, ``max_torque``: the machine of every env (a ``physics.Model`` and N·m), unless
+      ``machines`` (8, N) gives each env its own.
+    * ``torque`` (N,): receives the applied torque (and holds the motor lag's state); None: the
+      caller sets it (it is ``action`` × ``max_torque`` on the nominal machine).
+    * ``history`` (L, N): the last actions, shifted by one with the clipped
+      ``action`` in row 0; the command is row ``action_delay`` (else ``action``).
+    * ``noise`` (N,): standard normal draws, times ``torque_noise`` (N·m) on the command, which is
+      then saturated at ±max_torque (without noise, the clipped action cannot pass it).
+    * ``pushes``: the (start, end, force) arrays of each env's push, ``steps``
+      (N,) the step counts; ``force`` (N,) receives each env's push of this step.
+    * ``time_constant`` (s): the motor lag.
+    """
     for i in numba.prange(state.shape[1]):
-        x, phi, x_dot, phi_dot = physics.integrate(
-            (state[0, i], state[1, i], state[2, i], state[3, i]), torque[i], dt, substeps, params)
-        state[0, i] = x
-        state[1, i] = phi
-        state[2, i] = x_dot
-        state[3, i] = phi_dot
+        if history is not None:
+            for j in range(history.shape[0] - 1, 0, -1):
+                history[j, i] = history[j - 1, i]
+            history[0, i] = action[i]
+            commanded = history[action_delay, i]
+        else:
+            commanded = action[i]
+        if machines is not None:
+            segway_i, max_torque_i = machine_at(machines, i)
+        else:
+            segway_i, max_torque_i = segway, max_torque
+        if noise is not None:
+            command = disturbances.motor_command(commanded, max_torque_i, noise[i], torque_noise)
+        else:
+            command = commanded * max_torque_i
+        if pushes is not None:
+            push = disturbances.push_at(steps[i], pushes[0][i], pushes[1][i], pushes[2][i])
+            force[i] = push
+        else:
+            push = 0.0
+        s = (state[0, i], state[1, i], state[2, i], state[3, i])
+        if time_constant is not None:
+            moved, applied = physics.integrate_lagged(s, torque[i], command, time_constant, dt, substeps, segway_i,
+                                                      force=push)
+        else:
+            moved = physics.integrate(s, command, dt, substeps, segway_i, force=push)
+            applied = command
+        if torque is not None:
+            torque[i] = applied
+        state[0, i] = moved[0]
+        state[1, i] = moved[1]
+        state[2, i] = moved[2]
+        state[3, i] = moved[3]
 
 
 @numba.njit(cache=True, parallel=True)
-def observe(state, action, params, weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated):
-    """Fill, env by env: ``obs`` (N, 4) float32, ``terms`` (6, N: the five cost terms and their sum),
-    ``energy`` (N,) T + U, ``reward`` (N,) and ``terminated`` (N,), from the (4, N) ``state``."""
+def observe(state, action, segway, weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
+            machines=None, history=None, tilt_bias=None, noise=None, obs_noise=(0.0, 0.0, 0.0, 0.0),
+            position_resolution=0.0):
+    """Fill, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
+    ``reward`` (N,) and ``terminated`` (N,) from the true (4, N) ``state``; and ``obs`` (N, 4 + L)
+    float32: the sensor's reading of the state, then the first L rows of ``history`` (the last actions).
+
+    As in :func:`advance`, the models that are off are None: ``machines`` (8, N) (else every env is
+    ``segway``), ``tilt_bias`` (N,), ``noise`` (N, 4) of standard normals (times the standard deviations
+    ``obs_noise``).
+    """
+    observed_actions = obs.shape[1] - 4
     for i in numba.prange(state.shape[1]):
         s = (state[0, i], state[1, i], state[2, i], state[3, i])
+        segway_i = machine_at(machines, i)[0] if machines is not None else segway
         costs = reward_module.cost_terms(s, action[i], weights)
-        cost = costs[0] + costs[1] + costs[2] + costs[3] + costs[4]
+        cost = reward_module.total_cost(costs)
         for k in range(5):
             terms[k, i] = costs[k]
         terms[5, i] = cost
         reward[i] = reward_module.reward_from_cost(cost, weights)
-        energy[i] = physics.mechanical_energy(s, params)
-        terminated[i] = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
+        energy[i] = physics.mechanical_energy(s, segway_i)
+        done = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
+        terminated[i] = done
+        reading = s
+        if noise is not None or tilt_bias is not None or position_resolution > 0.0:
+            draws = (noise[i, 0], noise[i, 1], noise[i, 2], noise[i, 3]) if noise is not None else (0.0, 0.0, 0.0, 0.0)
+            bias = tilt_bias[i] if tilt_bias is not None else 0.0
+            reading = disturbances.sense(s, bias, draws, obs_noise, position_resolution)
         for k in range(4):
-            obs[i, k] = s[k]
+            obs[i, k] = task.in_bounds(reading[k], OBSERVATION_BOUND) if done else reading[k]
+        if history is not None:
+            for j in range(observed_actions):
+                obs[i, 4 + j] = history[j, i]

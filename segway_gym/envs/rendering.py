@@ -25,6 +25,7 @@ CENTRE = (20, 40, 90)
 TORQUE_POSITIVE = (220, 80, 40)
 TORQUE_NEGATIVE = (40, 150, 90)
 TEXT = (30, 30, 30)
+PUSH = (200, 40, 160)
 
 
 def import_pygame():
@@ -56,11 +57,15 @@ class SegwayRenderer:
         self.surface = None
         self.font = None
 
+    def __getstate__(self) -> dict:
+        # pygame surfaces, windows and fonts do not pickle; they are made again on the next draw.
+        return {**self.__dict__, "window": None, "clock": None, "surface": None, "font": None}
+
     def _to_screen(self, x: float, y: float) -> tuple[int, int]:
         return int(round(self.width / 2 + x * self.scale)), int(round(self.ground_y - y * self.scale))
 
-    def draw(self, state, torque: float, time_s: float | None = None):
-        """Draw one frame of ``state`` under ``torque`` (N·m); returns the pygame surface."""
+    def draw(self, state, torque: float, time_s: float | None = None, push_force: float = 0.0):
+        """Draw one frame of ``state`` under ``torque`` (N·m) and a push (N); returns the pygame surface."""
         pygame, gfxdraw = import_pygame()
         if self.surface is None:
             pygame.font.init()
@@ -99,6 +104,14 @@ class SegwayRenderer:
         centre = self._to_screen(axle[0] + 0.5 * p.body_length * direction[0],
                                  axle[1] + 0.5 * p.body_length * direction[1])
         gfxdraw.filled_circle(surf, *centre, 5, CENTRE)
+        if push_force:
+            # A push on the body at C: an arrow pointing the way it pushes, its length growing with |F|.
+            length = 25 + min(75.0, abs(push_force) / 3.0)
+            sign = 1 if push_force > 0 else -1
+            tail = (centre[0] - sign * int(length), centre[1])
+            pygame.draw.line(surf, PUSH, tail, centre, 4)
+            pygame.draw.polygon(surf, PUSH, [centre, (centre[0] - sign * 12, centre[1] - 7),
+                                             (centre[0] - sign * 12, centre[1] + 7)])
 
         # Wheel, with a spoke at psi = x / R so that rolling is visible (clockwise for +x).
         wx, wy = self._to_screen(*axle)
@@ -138,6 +151,8 @@ class SegwayRenderer:
         label = f"u = {torque:+7.1f} N·m   phi = {math.degrees(phi):+6.1f}°   x = {x:+5.2f} m"
         if time_s is not None:
             label += f"   t = {time_s:5.2f} s"
+        if push_force:
+            label += f"   push {push_force:+.0f} N"
         surf.blit(self.font.render(label, True, TEXT), (gauge_left, gauge_top + 20))
         return surf
 

@@ -18,8 +18,10 @@ arrays alike; ``minimum`` is ``min`` for floats and ``numpy.minimum`` for arrays
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+from typing import NamedTuple
+
+from segway_gym.sim.validation import non_negative, positive
 
 COST_TERMS = ("cost_tilt", "cost_tilt_rate", "cost_position", "cost_velocity", "cost_torque")
 
@@ -45,16 +47,18 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{field.name} must be a finite number, got {value!r}")
-            if value < 0 or (field.name == "max_cost" and value == 0):
-                bound = "positive" if field.name == "max_cost" else "non-negative"
-                raise ValueError(f"{field.name} must be {bound}, got {value!r}")
-            object.__setattr__(self, field.name, float(value))
+            check = positive if field.name == "max_cost" else non_negative
+            object.__setattr__(self, field.name, check(field.name, getattr(self, field.name)))
 
     def as_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)
+
+    def as_tuple(self) -> WeightsTuple:
+        """The weights as a plain named tuple (what numba compiles attribute access on)."""
+        return WeightsTuple(*dataclasses.astuple(self))
+
+
+WeightsTuple = NamedTuple("WeightsTuple", [(f.name, float) for f in dataclasses.fields(RewardWeights)])
 
 
 def cost_terms(state, action, weights):
@@ -70,6 +74,11 @@ def cost_terms(state, action, weights):
         weights.velocity_weight * x_dot * x_dot,
         weights.torque_weight * action * action,
     )
+
+
+def total_cost(terms):
+    """The cost: the sum of the five :func:`cost_terms`."""
+    return terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
 
 
 def reward_from_cost(cost, weights, minimum=min):

@@ -3,36 +3,17 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from segway_gym.envs.reward import cost_terms, reward_from_cost
-from segway_gym.envs.task import SegwayTask, check_render_mode, is_terminal
-from segway_gym.sim import physics
+from segway_gym.envs.actions import validate_single
+from segway_gym.envs.reward import cost_terms, reward_from_cost, total_cost
+from segway_gym.envs.task import OBSERVATION_BOUND, PARAMS_INFO, SegwayTask, check_render_mode, in_bounds, is_terminal
+from segway_gym.sim import disturbances, physics
 from segway_gym.sim.params import SegwayParams
-
-
-def action_to_float(action) -> float:
-    """The single action value as a float, clipped to [-1, 1]; ValueError if NaN or inf."""
-    # Fast path for what SB3 and most users send: a float32 array of shape (1,).
-    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
-        value = action.item()  # a Python float, without the numpy scalar that action[0] builds
-    else:
-        try:
-            array = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"action must be a number or an array of shape (1,), got {action!r}") from error
-        if array.size != 1 or array.ndim > 1:
-            raise ValueError(f"action must have shape (1,), got shape {array.shape}")
-        value = float(array.reshape(-1)[0])
-    if not math.isfinite(value):
-        raise ValueError(f"action must be finite, got {action!r}")
-    return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
 
 
 class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -43,138 +24,182 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     without slipping along a straight track. A motor between body and wheel turns
     the wheel and, in reaction, the body the other way. The upright is unstable;
     the goal is to keep the body up and the machine near the origin. The physics
-    is the planar Lagrange model of ``shared/seed/segway_lagrange.md`` (eq. 1.28),
-    ``q_ddot = M(q)^-1 f(q, q_dot, u)``, integrated with classic RK4; the
+    is the planar Lagrange model ``q_ddot = M(q)^-1 f(q, q_dot, u)`` (eq. 1.28),
+    integrated with classic RK4; the model, its symbols and every force added to
+    it are explained in the project's physics page, ``docs/physics.md``, and the
     formulas live in :mod:`segway_gym.sim.physics` as pure functions.
+
+    ``Segway-v0`` is the perfect machine: known parameters, exact state, instant
+    torque, no disturbance. ``SegwayRobust-v0`` is the same task on an uncertain,
+    noisy, slow and pushed machine (the disturbance arguments below, with
+    realistic defaults; ``segway_gym.ROBUST_DEFAULTS``).
 
     ## Action Space
 
-    ``Box(-1, 1, (1,), float32)``: the motor torque as a fraction of
+    ``Box(-1, 1, (1,), float32)``: the motor torque command as a fraction of
     ``params.max_torque``, so ``u = a * max_torque`` (N·m). Positive torque
     drives the wheel towards +x and pushes the body back towards -phi. Actions
-    outside [-1, 1] are clipped; NaN or inf raises ``ValueError`` and leaves the
-    state untouched.
+    outside [-1, 1] are clipped; NaN, inf, strings and booleans raise
+    ``ValueError`` and leave the state untouched.
 
     ## Observation Space
 
-    ``Box(float32, (4,))``, the full state:
+    ``Box(float32, (4 + observe_actions,))``: what the sensors read of the state
+    (the state itself on the perfect machine), then the last actions:
 
     | Num | Observation | Min | Max | Unit |
     |-----|-------------|-----|-----|------|
-    | 0 | wheel position x | -2·track_limit | 2·track_limit | m |
-    | 1 | body tilt phi from the upright (+ leans towards +x) | -2·tilt_limit | 2·tilt_limit | rad |
+    | 0 | wheel position x | -float32 max | float32 max | m |
+    | 1 | body tilt phi from the upright (+ leans towards +x) | -float32 max | float32 max | rad |
     | 2 | wheel velocity x_dot | -float32 max | float32 max | m/s |
     | 3 | tilt rate phi_dot | -float32 max | float32 max | rad/s |
+    | 4 + j | the action of j steps ago (``observe_actions`` of them) | -1 | 1 | |
 
-    The position and tilt bounds are twice the termination limits, so the
-    observation that ends an episode is still inside the space.
+    No state is out of bounds, so every observation, the one that ends an
+    episode included, lies inside the space. (Should the simulation diverge,
+    which only an extreme machine or dt can make it do, the episode ends and
+    the observation is the state clipped into the space, NaN read as 0.)
 
     ## Rewards
 
     ``reward = alive_bonus - min(cost, max_cost)`` with the quadratic cost
     ``tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·x²
-    + velocity_weight·x_dot² + torque_weight·a²`` on the state after the step
-    and the clipped action a. The cost is what LQR minimises, so RL agents and
+    + velocity_weight·x_dot² + torque_weight·a²`` on the true state after the
+    step and the clipped action a. The cost is what LQR minimises, so RL agents and
     the LQR baseline (:mod:`segway_gym.control.controllers`) are scored on one scale.
     With the defaults every step's reward lies in [0, 1]; a 1000-step episode
     that never tilts scores close to 1000.
 
     ``info`` holds the five cost terms (``cost_tilt``, ``cost_tilt_rate``,
     ``cost_position``, ``cost_velocity``, ``cost_torque``), their sum ``cost``,
-    the applied ``torque`` in N·m and the mechanical ``energy`` T + U in J.
+    the applied ``torque`` in N·m (at the end of the step) and the mechanical
+    ``energy`` T + U in J; with pushes, ``push_force`` (N) of the step; with
+    machine randomisation, the reset's info holds the episode's ``params`` (a dict).
 
     ## Starting State
 
     Each of x, phi, x_dot, phi_dot is drawn uniformly from ±reset_noise (units
-    as above; default ±0.1) through ``self.np_random``.
+    as above; default ±0.1) through ``self.np_random``, as is everything random
+    about an episode (its machine, bias, noise and pushes), so the same seed
+    gives the same episode.
     ``reset(options={"state": [x, phi, x_dot, phi_dot]})`` starts from an exact
-    state instead (four finite numbers with |x| <= track_limit and
-    |phi| <= tilt_limit, else ``ValueError``).
+    state instead (four finite numbers with |x| <= track_limit,
+    |phi| <= tilt_limit and rates of at most 100 m/s and rad/s, else ``ValueError``).
 
     ## Episode End
 
     * Termination: |phi| > tilt_limit (the body falls; default 0.5 rad, 29°) or
-      |x| > track_limit (the Segway leaves the track; default 3 m).
+      |x| > track_limit (the Segway leaves the track; default 3 m), on the true state.
     * Truncation: ``gym.make`` adds ``TimeLimit`` at 1000 steps (10 s at the default dt).
 
     ## Arguments
 
-    ```python
-    import gymnasium as gym
-    import segway_gym
-    env = gym.make("Segway-v0", render_mode="rgb_array", dt=0.01, tilt_weight=10.0)
-    ```
+    >>> import gymnasium as gym
+    >>> import segway_gym
+    >>> env = gym.make("Segway-v0", dt=0.01, tilt_weight=10.0)
+    >>> env.observation_space.shape, env.action_space.shape
+    ((4,), (1,))
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> 0.0 <= reward <= 1.0 and not terminated
+    True
+
+    The task (:class:`~segway_gym.envs.task.SegwayTask` holds the defaults):
 
     * ``params``: :class:`~segway_gym.sim.params.SegwayParams` or a dict of its
-      fields; the machine (default: a full-size Segway with rider).
-    * ``dt``: seconds per ``step`` (default 0.01); the torque is held for dt.
+      fields; the (nominal) machine (default: a full-size Segway with rider).
+    * ``dt``: seconds per ``step``, in [1e-5, 1] (default 0.01); the action is held for dt.
     * ``substeps``: RK4 steps per ``step`` (default 1).
     * ``alive_bonus`` (1.0), ``tilt_weight`` (10.0), ``tilt_rate_weight`` (0.1),
       ``position_weight`` (0.1), ``velocity_weight`` (0.1), ``torque_weight``
       (0.1), ``max_cost`` (1.0): the reward, see Rewards and
       :class:`~segway_gym.envs.reward.RewardWeights`.
-    * ``tilt_limit``: rad, |phi| beyond it terminates (default 0.5).
+    * ``tilt_limit``: rad, |phi| beyond it terminates (default 0.5; at most pi).
     * ``track_limit``: m, |x| beyond it terminates (default 3.0).
     * ``reset_noise``: one bound for all four state variables or four bounds
       (default 0.1); the start is uniform in ±reset_noise.
-    * ``render_mode``: None, ``"human"`` (a pygame window) or ``"rgb_array"``
-      (HxWx3 uint8 frames). Rendering needs ``pip install "segway-gym[render]"``.
+    * ``observe_actions``: append the last k actions (most recent first) to the
+      observation (default 0), which an agent needs to act through a delay.
 
-    Every argument is validated; a bad value raises ``ValueError`` naming it.
+    The disturbances, all off by default (:mod:`segway_gym.sim.disturbances`):
+
+    * ``param_ranges``: ``{field: [low, high]}``; each episode's machine has
+      these ``SegwayParams`` fields drawn uniformly (a rider of 50-120 kg on a
+      35 kg chassis: ``{"body_mass": [85, 155]}``).
+    * ``obs_noise``: standard deviation of Gaussian noise on each observed
+      state component, one number or four (m, rad, m/s, rad/s; default 0).
+    * ``tilt_bias``: rad; each episode's constant IMU offset on phi is uniform in ±tilt_bias.
+    * ``position_resolution``: m; x is read as a wheel encoder would, in
+      multiples of it (default 0: exact).
+    * ``motor_time_constant``: s; the applied torque follows its command as a
+      first-order lag, integrated with the mechanics (default 0: at once).
+    * ``action_delay``: control steps between an action and the torque it
+      commands (default 0).
+    * ``torque_noise``: N·m; standard deviation of Gaussian noise on each
+      step's torque command (default 0).
+    * ``push_rate``: pushes per second (a Poisson process while none acts;
+      default 0), each a horizontal force on the body at its centre of gravity,
+      of magnitude uniform in ``push_force`` (N, default [50, 150]), random
+      direction, lasting ``push_duration`` (s, default 0.2).
+
+    And ``render_mode``: None, ``"human"`` (a pygame window) or ``"rgb_array"``
+    (HxWx3 uint8 frames). Rendering needs ``pip install "segway-gym[render]"``.
+
+    Every argument is validated; a bad value raises ``ValueError`` naming it,
+    an unknown name ``TypeError``.
 
     ## Version History
 
     * v0: Initial version: eq. 1.28 with RK4, the default machine of
       :class:`~segway_gym.sim.params.SegwayParams`, the bounded LQR-shaped reward.
+      Since segway-gym 0.2: the disturbance arguments (all off by default, so
+      the default MDP is unchanged), and the observation bounds of x and phi
+      widened from twice the termination limits to the float32 range (a
+      terminal observation could lie outside the old bounds).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
-    def __init__(
-        self,
-        params: SegwayParams | dict | None = None,
-        dt: float = 0.01,
-        substeps: int = 1,
-        tilt_limit: float = 0.5,
-        track_limit: float = 3.0,
-        reset_noise: float | Sequence[float] = 0.1,
-        render_mode: str | None = None,
-        **reward_weights: float,
-    ):
-        self.task = SegwayTask.from_kwargs(
-            params=params, dt=dt, substeps=substeps, tilt_limit=tilt_limit,
-            track_limit=track_limit, reset_noise=reset_noise, **reward_weights,
-        )
+    def __init__(self, render_mode: str | None = None, **task_kwargs: Any):
+        self.task = SegwayTask.from_kwargs(**task_kwargs)
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.task.dt))}
+        self.observation_space = self.task.observation_space()
+        self.action_space = self.task.action_space()
 
+        task = self.task
         # Cached for the hot path: locals beat attribute chains in step().
-        self._params = self.task.params
-        self._weights = self.task.weights
+        self._nominal = task.nominal
+        self._weights = task.weights
+        self._tilt_limit = task.tilt_limit
+        self._track_limit = task.track_limit
+        self._dt = task.dt
+        self._substeps = task.substeps
+        self._params = task.params  # the machine of the current episode
+        self._segway = physics.model(self._params)  # its coefficients of eq. 1.28
         self._max_torque = self._params.max_torque
-        self._tilt_limit = self.task.tilt_limit
-        self._track_limit = self.task.track_limit
-        self._dt = self.task.dt
-        self._substeps = self.task.substeps
-
-        high = self.task.observation_high()
-        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._reports_push = task.pushes.enabled
 
         self._state: tuple[float, float, float, float] | None = None
-        self._last_torque = 0.0
+        self._torque = 0.0  # the applied torque (N·m): the motor lag's state
+        self._history = [0.0] * task.history_length  # the last actions, most recent first
+        self._tilt_bias = 0.0
+        self._push = (0, 0, 0.0)  # the current or next push: start step, end step, force (N)
+        self._force = 0.0  # this step's push
         self._elapsed_steps = 0
+        self._warned_divergence = False
         self._renderer = None
 
     # Read-only views -----------------------------------------------------------------
     @property
     def state(self) -> np.ndarray | None:
-        """float64 copy of ``[x, phi, x_dot, phi_dot]`` (None before the first reset)."""
+        """float64 copy of the true ``[x, phi, x_dot, phi_dot]`` (None before the first reset)."""
         return None if self._state is None else np.array(self._state, dtype=np.float64)
 
     @property
     def params(self) -> SegwayParams:
+        """The machine of the current episode (the nominal one unless ``param_ranges`` draws it)."""
         return self._params
 
     @property
@@ -186,49 +211,142 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict or None, got {options!r}")
+        start = None
         if options and "state" in options:
-            start = self.task.validate_start(options["state"])
-        else:
-            start = self.task.sample_start(self.np_random)
-        self._state = tuple(float(v) for v in start)
-        self._last_torque = 0.0
+            start = self.task.validate_start(options["state"])[None]
+        # The same draws, in the same order, as a batch of one (SegwayVectorEnv).
+        episode = self.task.sample_episodes(self.np_random, 1, start)
+        self._state = tuple(float(v) for v in episode.start[0])
+        if episode.machine is not None:
+            self._params = self.task.machine.machine(self.task.params, episode.machine[:, 0])
+            self._segway = physics.model(self._params)
+            self._max_torque = self._params.max_torque
+        if episode.tilt_bias is not None:
+            self._tilt_bias = float(episode.tilt_bias[0])
+        if episode.push is not None:
+            self._push = tuple(v[0].item() for v in episode.push)
+        self._torque = self._force = 0.0
+        self._history = [0.0] * len(self._history)
         self._elapsed_steps = 0
         if self.render_mode == "human":
             self.render()
         # The start's cost terms, with no torque yet, so info has the same keys at reset and step.
-        return np.array(self._state, dtype=np.float32), self._info(0.0, cost_terms(self._state, 0.0, self._weights))
+        terms = cost_terms(self._state, 0.0, self._weights)
+        obs = self._observation(False) if not self._nominal else np.array(self._state, dtype=np.float32)
+        info = self._info(terms, total_cost(terms))
+        if episode.machine is not None:
+            info[PARAMS_INFO] = self._params.as_dict()
+        return obs, info
 
     def step(self, action):
         if self._state is None:
             raise ResetNeeded("Call reset() before step().")
-        a = action_to_float(action)  # validates before anything changes
-        torque = a * self._max_torque
-        state = physics.integrate(self._state, torque, self._dt, self._substeps, self._params)
+        a = validate_single(action)  # validates before anything changes
+        if self._nominal:
+            torque = a * self._max_torque
+            try:
+                state = physics.integrate(self._state, torque, self._dt, self._substeps, self._segway)
+            except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
+                state = self._diverged(torque, 0.0)
+            self._torque = torque
+        else:
+            state = self._disturbed_step(a)
         self._state = state
-        self._last_torque = torque
         self._elapsed_steps += 1
 
         x, phi = state[0], state[1]
         terminated = is_terminal(x, phi, self._tilt_limit, self._track_limit)
         terms = cost_terms(state, a, self._weights)
-        cost = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+        cost = total_cost(terms)
         reward = reward_from_cost(cost, self._weights)
+        if self._nominal:
+            obs = np.array(state, dtype=np.float32) if not terminated else self._terminal_observation(state)
+        else:
+            obs = self._observation(terminated)
         if self.render_mode == "human":
             self.render()
-        return np.array(state, dtype=np.float32), reward, terminated, False, self._info(torque, terms, cost)
+        return obs, reward, terminated, False, self._info(terms, cost)
 
-    def _info(self, torque: float, terms, cost: float | None = None) -> dict[str, float]:
+    # The disturbed machine ------------------------------------------------------------
+    def _disturbed_step(self, a: float):
+        """Actuator, push and physics of one step, with the same functions and draws as the batch."""
+        task, rng = self.task, self.np_random
+        actuator = task.actuator
+        history = self._history
+        history.insert(0, a)
+        history.pop()
+        noise = rng.standard_normal() if actuator.torque_noise > 0 else 0.0
+        command = disturbances.motor_command(history[actuator.action_delay], self._max_torque, noise,
+                                             actuator.torque_noise)
+        start, end, push = self._push
+        self._force = force = disturbances.push_at(self._elapsed_steps, start, end, push)
+        try:
+            state = self._integrate(command, force, math.sin, math.cos)
+        except (ValueError, OverflowError):
+            state = self._diverged(command, force)
+        if task.pushes.enabled and self._elapsed_steps + 1 == end:
+            self._push = tuple(v[0].item() for v in task.pushes.schedule(rng, np.array([end]), self._dt))
+        return state
+
+    def _integrate(self, command, force, sin, cos):
+        tau = self.task.actuator.motor_time_constant
+        if tau > 0:
+            state, self._torque = physics.integrate_lagged(self._state, self._torque, command, tau, self._dt,
+                                                           self._substeps, self._segway, sin, cos, force)
+        else:
+            state = physics.integrate(self._state, command, self._dt, self._substeps, self._segway, sin, cos, force)
+            self._torque = command
+        return state
+
+    def _diverged(self, command, force):
+        """The step of a state that overflowed float arithmetic, computed as numpy (and the batch) compute it."""
+        if not self._warned_divergence:
+            self._warned_divergence = True
+            gym.logger.warn("the simulation diverged (a non-finite state): the episode ends; "
+                            "a smaller dt or more substeps may help")
+        saved = self._state
+        self._state = tuple(np.float64(v) for v in saved)
+        with np.errstate(all="ignore"):
+            if self._nominal:
+                state = physics.integrate(self._state, command, self._dt, self._substeps, self._segway,
+                                          np.sin, np.cos)
+            else:
+                state = self._integrate(command, force, np.sin, np.cos)
+        self._state = saved
+        self._torque = float(self._torque)
+        return tuple(float(v) for v in state)
+
+    def _observation(self, terminated: bool) -> np.ndarray:
+        """What the sensors read of the true state, then the last actions."""
+        sensor = self.task.sensor
+        reading = self._state
+        if sensor.enabled:
+            noise = self.np_random.standard_normal(4) if sensor.noisy else (0.0, 0.0, 0.0, 0.0)
+            reading = disturbances.sense(reading, self._tilt_bias, noise, sensor.obs_noise,
+                                         sensor.position_resolution)
+        if terminated:
+            reading = [in_bounds(float(v), OBSERVATION_BOUND) for v in reading]
+        return np.array([*reading, *self._history[:self.task.observe_actions]], dtype=np.float32)
+
+    @staticmethod
+    def _terminal_observation(state) -> np.ndarray:
+        return np.array([in_bounds(v, OBSERVATION_BOUND) for v in state], dtype=np.float32)
+
+    def _info(self, terms, cost: float) -> dict[str, float]:
         tilt, tilt_rate, position, velocity, torque_cost = terms
-        return {
+        info = {
             "cost_tilt": tilt,
             "cost_tilt_rate": tilt_rate,
             "cost_position": position,
             "cost_velocity": velocity,
             "cost_torque": torque_cost,
-            "cost": tilt + tilt_rate + position + velocity + torque_cost if cost is None else cost,
-            "torque": torque,
-            "energy": physics.mechanical_energy(self._state, self._params),
+            "cost": cost,
+            "torque": self._torque,
+            "energy": physics.mechanical_energy(self._state, self._segway),
         }
+        if self._reports_push:
+            info["push_force"] = self._force
+        return info
 
     def render(self):
         if self.render_mode is None:
@@ -242,8 +360,8 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             from segway_gym.envs.rendering import SegwayRenderer
 
-            self._renderer = SegwayRenderer(self._params, self._track_limit, self.metadata["render_fps"])
-        self._renderer.draw(self._state, self._last_torque, self._elapsed_steps * self.task.dt)
+            self._renderer = SegwayRenderer(self.task.params, self._track_limit, self.metadata["render_fps"])
+        self._renderer.draw(self._state, self._torque, self._elapsed_steps * self.task.dt, push_force=self._force)
         if self.render_mode == "human":
             self._renderer.show()
             return None

@@ -1,45 +1,40 @@
-"""The task around the physics: timing, limits, start distribution and reward.
+"""The task around the physics: timing, limits, start distribution, reward, disturbances and spaces.
 
-Both :class:`~segway_gym.envs.SegwayEnv` and the batched env build a
-:class:`SegwayTask` from the same keyword arguments, so they validate alike and
-define the same MDP.
+:class:`~segway_gym.envs.SegwayEnv` and the batched env both build a
+:class:`SegwayTask` from the same keyword arguments, so they validate alike,
+define the same MDP and have the same spaces. The task's fields (and those of
+the models it holds) are the only place where the env defaults are written.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from gymnasium import spaces
 
 from segway_gym.envs.reward import RewardWeights
-from segway_gym.sim.params import SegwayParams
+from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
+from segway_gym.sim.params import SegwayParams, as_params
+from segway_gym.sim.validation import integer, number, numbers, positive
 
 STATE_NAMES = ("x", "phi", "x_dot", "phi_dot")
 
 MAX_EPISODE_STEPS = 1000
 """Steps per episode of the registered envs (10 s at the default dt); gym.make's TimeLimit."""
 
+MAX_START_RATE = 100.0
+"""m/s and rad/s: the largest |x_dot| and |phi_dot| a start state may have (far beyond any Segway)."""
 
-def _positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be finite and positive, got {value!r}")
-    return value
+OBSERVATION_BOUND = float(np.finfo(np.float32).max)
+"""The bound of every state component of the observation: the largest float32 stands in for infinity,
+as in CartPole, so that any state the physics reaches, noisy or not, lies inside the space."""
 
-
-def _reset_noise(value) -> tuple[float, float, float, float]:
-    message = f"reset_noise must be one or four finite non-negative numbers, got {value!r}"
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise ValueError(message) from error
-    if array.shape not in ((), (1,), (4,)) or not np.all(np.isfinite(array)) or np.any(array < 0):
-        raise ValueError(message)
-    return tuple(float(v) for v in np.broadcast_to(array.reshape(-1), (4,)))
+GROUPS = {"weights": RewardWeights, "machine": MachineRandomization, "sensor": SensorModel,
+          "actuator": ActuatorModel, "pushes": PushModel}
+"""The task's fields that are models of their own; their fields are env keyword arguments too."""
 
 
 def is_terminal(x, phi, tilt_limit, track_limit):
@@ -51,11 +46,11 @@ def is_terminal(x, phi, tilt_limit, track_limit):
     return ((abs(phi) <= tilt_limit) & (abs(x) <= track_limit)) ^ True
 
 
-def positive_int(name: str, value) -> int:
-    """``value`` as an int if it is a positive integer (bools refused), else ValueError naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+def in_bounds(value, bound):
+    """``value`` inside ±bound, NaN read as 0: where a diverged state's observation lands (floats and numba)."""
+    if value != value:
+        return 0.0
+    return -bound if value < -bound else (bound if value > bound else value)
 
 
 def check_render_mode(render_mode, render_modes) -> None:
@@ -64,59 +59,120 @@ def check_render_mode(render_mode, render_modes) -> None:
 
 
 @dataclass(frozen=True)
+class Episodes:
+    """What each new episode draws: start states (count, 4), and, where those models are on, the randomised
+    machine fields (len(machine.rows), count), the tilt biases (count,) and the first pushes (start, end, force)."""
+
+    start: np.ndarray
+    machine: np.ndarray | None
+    tilt_bias: np.ndarray | None
+    push: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+
+
+@dataclass(frozen=True)
 class SegwayTask:
-    """Validated settings of one Segway task (see :class:`SegwayEnv` for their meaning)."""
+    """Validated settings of one Segway task; :class:`~segway_gym.envs.SegwayEnv`'s docstring is their manual.
+
+    ``SegwayTask.from_kwargs(**env_kwargs)`` builds it from the envs' flat keyword
+    arguments: its own fields, and the fields of each model in :data:`GROUPS`.
+
+    >>> task = SegwayTask.from_kwargs(dt=0.02, tilt_weight=5.0, action_delay=1, observe_actions=1)
+    >>> task.dt, task.weights.tilt_weight, task.actuator.action_delay
+    (0.02, 5.0, 1)
+    >>> task.observation_space().shape        # the state and the last action
+    (5,)
+    >>> SegwayTask.from_kwargs(tilt_limit=4)
+    Traceback (most recent call last):
+    ...
+    ValueError: tilt_limit must be a finite number in (0, 3.14159] rad, got 4.0
+    """
 
     params: SegwayParams = field(default_factory=SegwayParams)
+    """The (nominal) machine."""
     dt: float = 0.01
+    """s per env step; the action is held for dt."""
     substeps: int = 1
-    weights: RewardWeights = field(default_factory=RewardWeights)
+    """RK4 steps per env step."""
     tilt_limit: float = 0.5
+    """rad: |phi| beyond it ends the episode (0.5 rad, 29°)."""
     track_limit: float = 3.0
+    """m: |x| beyond it ends the episode."""
     reset_noise: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
+    """Each start component is uniform in ±reset_noise (m, rad, m/s, rad/s); one number or four."""
+    observe_actions: int = 0
+    """How many of the last actions (most recent first) follow the state in the observation."""
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    machine: MachineRandomization = field(default_factory=MachineRandomization)
+    sensor: SensorModel = field(default_factory=SensorModel)
+    actuator: ActuatorModel = field(default_factory=ActuatorModel)
+    pushes: PushModel = field(default_factory=PushModel)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "params", as_params(self.params))
+        set_(self, "dt", number("dt", self.dt, 1e-5, 1.0, unit="s"))
+        set_(self, "substeps", integer("substeps", self.substeps, 1, 1000))
+        set_(self, "tilt_limit", positive("tilt_limit", self.tilt_limit, math.pi, "rad"))
+        set_(self, "track_limit", positive("track_limit", self.track_limit, 1e6, "m"))
+        set_(self, "reset_noise", numbers("reset_noise", self.reset_noise, 4, 0.0, MAX_START_RATE))
+        set_(self, "observe_actions", integer("observe_actions", self.observe_actions, 0, 100))
+        for name, model in GROUPS.items():
+            if not isinstance(getattr(self, name), model):
+                raise ValueError(f"{name} must be a {model.__name__}, got {getattr(self, name)!r}")
+        if self.reset_noise[0] > self.track_limit or self.reset_noise[1] > self.tilt_limit:
+            raise ValueError("reset_noise must keep the start inside tilt_limit and track_limit")
 
     @classmethod
-    def from_kwargs(
-        cls,
-        params: SegwayParams | dict | None = None,
-        dt: float = 0.01,
-        substeps: int = 1,
-        tilt_limit: float = 0.5,
-        track_limit: float = 3.0,
-        reset_noise: float | Sequence[float] = 0.1,
-        **reward_weights: float,
-    ) -> SegwayTask:
-        if params is None:
-            params = SegwayParams()
-        elif isinstance(params, dict):
-            params = SegwayParams(**params)
-        elif not isinstance(params, SegwayParams):
-            raise ValueError(f"params must be a SegwayParams or a dict of its fields, got {params!r}")
-        unknown = set(reward_weights) - set(RewardWeights.__dataclass_fields__)
-        if unknown:
-            raise TypeError(f"unexpected keyword argument(s): {', '.join(sorted(unknown))}")
-        noise = _reset_noise(reset_noise)
-        task = cls(
-            params=params,
-            dt=_positive("dt", dt),
-            substeps=positive_int("substeps", substeps),
-            weights=RewardWeights(**reward_weights),
-            tilt_limit=_positive("tilt_limit", tilt_limit),
-            track_limit=_positive("track_limit", track_limit),
-            reset_noise=noise,
-        )
-        if task.reset_noise[0] > task.track_limit or task.reset_noise[1] > task.tilt_limit:
-            raise ValueError("reset_noise must keep the start inside tilt_limit and track_limit")
-        return task
+    def from_kwargs(cls, **kwargs) -> SegwayTask:
+        """The task of the envs' keyword arguments; an unknown name is a TypeError, a bad value a ValueError."""
+        own = {f.name for f in dataclasses.fields(cls)} - set(GROUPS)
+        grouped: dict[str, dict] = {name: {} for name in GROUPS}
+        task_kwargs = {}
+        for key, value in kwargs.items():
+            if key in own:
+                task_kwargs[key] = value
+                continue
+            group = next((name for name, model in GROUPS.items() if key in model.__dataclass_fields__), None)
+            if group is None:
+                raise TypeError(f"unexpected keyword argument {key!r}")
+            grouped[group][key] = value
+        return cls(**task_kwargs, **{name: GROUPS[name](**values) for name, values in grouped.items()})
 
-    def observation_high(self) -> np.ndarray:
-        """Observation bounds: twice the termination limits, so terminal states fit (as CartPole).
+    def env_kwargs(self) -> dict:
+        """Keyword arguments that rebuild this task (for saved configs and reports)."""
+        kwargs = {"params": self.params.as_dict(), "dt": self.dt, "substeps": self.substeps,
+                  "tilt_limit": self.tilt_limit, "track_limit": self.track_limit,
+                  "reset_noise": list(self.reset_noise), "observe_actions": self.observe_actions,
+                  **self.weights.as_dict()}
+        for name in ("machine", "sensor", "actuator", "pushes"):
+            kwargs.update(getattr(self, name).env_kwargs())
+        return kwargs
 
-        The rates have no physical bound; the largest float32 stands in for infinity, as in CartPole.
-        """
-        unbounded = np.finfo(np.float32).max
-        return np.array([2 * self.track_limit, 2 * self.tilt_limit, unbounded, unbounded], dtype=np.float32)
+    # Derived settings -------------------------------------------------------------------------
+    @property
+    def nominal(self) -> bool:
+        """True when no disturbance model and no action observation is on: Segway-v0's own MDP."""
+        return not (self.machine.enabled or self.sensor.enabled or self.actuator.enabled or self.pushes.enabled
+                    or self.observe_actions)
 
+    @property
+    def history_length(self) -> int:
+        """How many of the last actions the env keeps: enough for the delay and for the observation."""
+        return max(self.actuator.action_delay + 1, self.observe_actions)
+
+    # Spaces ----------------------------------------------------------------------------------
+    def observation_space(self) -> spaces.Box:
+        """The state (any float32) followed by the last ``observe_actions`` actions in [-1, 1]."""
+        k = self.observe_actions
+        high = np.array([OBSERVATION_BOUND] * 4 + [1.0] * k, dtype=np.float32)
+        return spaces.Box(-high, high, dtype=np.float32)
+
+    @staticmethod
+    def action_space() -> spaces.Box:
+        """The motor torque as a fraction of ``max_torque``."""
+        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    # Starts and episodes ---------------------------------------------------------------------
     def validate_start(self, state, shape=(4,)) -> np.ndarray:
         """A start state from ``reset(options={"state": ...})`` as float64, or ValueError."""
         try:
@@ -127,28 +183,36 @@ class SegwayTask:
             raise ValueError(f"options['state'] must have shape {shape} ({', '.join(STATE_NAMES)}), got {array.shape}")
         if not np.all(np.isfinite(array)):
             raise ValueError(f"options['state'] must be finite, got {state!r}")
-        x, phi = array[..., 0], array[..., 1]
+        x, phi, rates = array[..., 0], array[..., 1], array[..., 2:]
         if np.any(np.abs(x) > self.track_limit) or np.any(np.abs(phi) > self.tilt_limit):
             raise ValueError(
                 f"options['state'] must start inside |x| <= track_limit ({self.track_limit}) "
                 f"and |phi| <= tilt_limit ({self.tilt_limit})"
             )
+        if np.any(np.abs(rates) > MAX_START_RATE):
+            raise ValueError(f"options['state'] must have |x_dot| and |phi_dot| <= {MAX_START_RATE:g} (m/s, rad/s)")
         return array
 
     def sample_start(self, rng: np.random.Generator, size: int | None = None) -> np.ndarray:
         """Uniform start states in ±reset_noise, shape (4,) or (size, 4)."""
-        noise = np.asarray(self.reset_noise)
         shape = (4,) if size is None else (size, 4)
-        return rng.uniform(-noise, noise, size=shape)
+        # Uniform in ±1, then scaled: numpy's uniform with array bounds is several times slower.
+        return rng.uniform(-1.0, 1.0, size=shape) * np.asarray(self.reset_noise)
 
-    def env_kwargs(self) -> dict:
-        """Keyword arguments that rebuild this task (for saved configs)."""
-        return {
-            "params": self.params.as_dict(),
-            "dt": self.dt,
-            "substeps": self.substeps,
-            "tilt_limit": self.tilt_limit,
-            "track_limit": self.track_limit,
-            "reset_noise": list(self.reset_noise),
-            **self.weights.as_dict(),
-        }
+    def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None) -> Episodes:
+        """The draws of ``count`` new episodes, in one fixed order that both envs share: the starts
+        (unless given), the machines, the tilt biases, the first pushes."""
+        if start is None:
+            start = self.sample_start(rng, count)
+        machine = self.machine.sample(rng, count) if self.machine.enabled else None
+        bias = self.sensor.sample_bias(rng, count) if self.sensor.tilt_bias > 0 else None
+        push = self.pushes.schedule(rng, np.zeros(count, dtype=np.int64), self.dt) if self.pushes.enabled else None
+        return Episodes(start, machine, bias, push)
+
+    def machine_array(self, count: int) -> np.ndarray:
+        """The nominal machine repeated for ``count`` envs, shape (len(PARAM_FIELDS), count)."""
+        return np.repeat(np.array(dataclasses.astuple(self.params))[:, None], count, axis=1)
+
+
+PARAMS_INFO = "params"
+"""The reset info key of each episode's machine when :class:`MachineRandomization` is on."""

@@ -1,4 +1,4 @@
-"""SegwayVectorEnv: many Segways stepped at once with the same physics functions."""
+"""SegwayVectorEnv: many Segways stepped at once with the same physics and disturbance functions."""
 
 from __future__ import annotations
 
@@ -6,15 +6,24 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger
 from gymnasium.error import DependencyNotInstalled, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from segway_gym.envs.reward import COST_TERMS, cost_terms, reward_from_cost
-from segway_gym.envs.task import SegwayTask, check_render_mode, is_terminal, positive_int
-from segway_gym.sim import physics
-from segway_gym.sim.params import SegwayParams
+from segway_gym.envs.actions import validate_batch
+from segway_gym.envs.reward import COST_TERMS, cost_terms, reward_from_cost, total_cost
+from segway_gym.envs.task import (
+    MAX_EPISODE_STEPS,
+    OBSERVATION_BOUND,
+    PARAMS_INFO,
+    SegwayTask,
+    check_render_mode,
+    is_terminal,
+)
+from segway_gym.sim import disturbances, physics
+from segway_gym.sim.params import PARAM_FIELDS, ParamsTuple
+from segway_gym.sim.validation import integer
 
 BACKENDS = ("auto", "numpy", "numba")
 AUTO_NUMBA_MIN_ENVS = 256
@@ -34,88 +43,104 @@ def _resolve_backend(backend: str, num_envs: int) -> str:
     return "numba" if backend == "numba" or num_envs >= AUTO_NUMBA_MIN_ENVS else "numpy"
 
 
+def _kernels():
+    from segway_gym.envs import kernels  # imported on use: a module attribute would not pickle
+
+    return kernels
+
+
 class SegwayVectorEnv(VectorEnv):
-    """``num_envs`` independent Segway-v0 environments in one numpy batch.
+    """``num_envs`` independent Segway environments in one numpy batch.
 
     Each env is the MDP of :class:`~segway_gym.envs.SegwayEnv`, built from the
-    same keyword arguments and stepped by the same functions of
-    :mod:`segway_gym.sim.physics` (here with numpy's ``sin``/``cos``), so env i
-    follows a single ``SegwayEnv`` to float round-off given the same start
-    and actions.
+    same keyword arguments (``**task_kwargs``: see that class's Arguments, which
+    are also the disturbance models') and stepped by the same functions of
+    :mod:`segway_gym.sim.physics` and :mod:`segway_gym.sim.disturbances` (here on
+    arrays), so env i follows a single ``SegwayEnv`` to float round-off given the
+    same start, the same actions and the same random draws.
 
     * Autoreset: ``AutoresetMode.NEXT_STEP``, as ``CartPoleVectorEnv``: the
       step after an env terminates or truncates resets it (its action is
       ignored, reward 0, both flags False) and returns its new start.
       ``reset(options={"reset_mask": mask})`` resets only the masked envs.
-    * Truncation: per env, after ``max_episode_steps`` steps.
+    * Truncation: per env, after ``max_episode_steps`` steps (default 1000).
     * ``reset(options={"state": array of shape (num_envs, 4)})`` sets exact starts.
     * ``info``: the same keys as the single env, each an array over the envs.
+      With machine randomisation, ``info["params"]`` holds the machine of every
+      env that starts an episode in this call or step (``info["_params"]`` masks them).
+    * Randomness: one generator for the batch (``reset(seed=...)``); every
+      env's machine, biases, noise and pushes are drawn from it in a fixed order.
     * Actions of shape (num_envs, 1) or (num_envs,); clipped to [-1, 1]; a
-      wrong shape, NaN or inf raises ``ValueError`` and changes no env.
+      wrong shape, a non-number, NaN or inf raises ``ValueError`` and changes no env.
 
-    * ``backend``: ``"numpy"`` evaluates the physics functions on arrays;
-      ``"numba"`` runs the same functions compiled, in parallel over the cores
+    * ``backend``: ``"numpy"`` evaluates the functions on arrays; ``"numba"``
+      runs the same functions compiled, in parallel over the cores
       (:mod:`segway_gym.envs.kernels`, needs ``segway-gym[fast]``); ``"auto"``
       (default) takes numba when it is installed and ``num_envs >= 256``,
       where it pays for its import (~0.5 s). Both give the same numbers.
 
     Made by ``gym.make_vec("Segway-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
+
+    >>> env = SegwayVectorEnv(num_envs=3, action_delay=1, observe_actions=1)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape                          # x, phi, x_dot, phi_dot and the last action
+    (3, 5)
+    >>> obs, reward, terminated, truncated, info = env.step(np.full((3, 1), 0.5))
+    >>> obs[:, 4].tolist(), info["torque"].tolist()   # the action is seen at once, applied a step later
+    ([0.5, 0.5, 0.5], [0.0, 0.0, 0.0])
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        max_episode_steps: int = 1000,
-        params: SegwayParams | dict | None = None,
-        dt: float = 0.01,
-        substeps: int = 1,
-        tilt_limit: float = 0.5,
-        track_limit: float = 3.0,
-        reset_noise: float | Sequence[float] = 0.1,
-        render_mode: str | None = None,
-        backend: str = "auto",
-        **reward_weights: float,
-    ):
-        self.num_envs = positive_int("num_envs", num_envs)
-        self.max_episode_steps = positive_int("max_episode_steps", max_episode_steps)
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
+                 render_mode: str | None = None, backend: str = "auto", **task_kwargs: Any):
+        self.num_envs = integer("num_envs", num_envs)
+        self.max_episode_steps = integer("max_episode_steps", max_episode_steps)
         check_render_mode(render_mode, self.metadata["render_modes"])
-        self.task = SegwayTask.from_kwargs(
-            params=params, dt=dt, substeps=substeps, tilt_limit=tilt_limit,
-            track_limit=track_limit, reset_noise=reset_noise, **reward_weights,
-        )
+        self.task = SegwayTask.from_kwargs(**task_kwargs)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.task.dt))}
 
-        high = self.task.observation_high()
-        self.single_observation_space = spaces.Box(-high, high, dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.single_observation_space = self.task.observation_space()
+        self.single_action_space = self.task.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-
         self.backend = _resolve_backend(backend, self.num_envs)
-        if self.backend == "numba":
-            from segway_gym.envs import kernels
+        self._weights_tuple = self.task.weights.as_tuple()
+        self._machine_rows = self.task.machine.rows
+        self._nominal_machine = (physics.model(self.task.params), self.task.params.max_torque)
 
-            self._kernels = kernels
-            self._params_tuple = kernels.as_tuple(self.task.params, kernels.ParamsTuple)
-            self._weights_tuple = kernels.as_tuple(self.task.weights, kernels.WeightsTuple)
-
+        n, task = self.num_envs, self.task
         self._state: np.ndarray | None = None  # (4, num_envs): rows x, phi, x_dot, phi_dot
-        self._torque = np.zeros(self.num_envs)
-        self._steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+        self._torque = np.zeros(n)  # the applied torque (N·m): the motor lag's state
+        self._history = np.zeros((task.history_length, n))  # the last actions, most recent first
+        self._machine = task.machine_array(n)  # (8, n): each env's machine, rows in SegwayParams' field order
+        self._tilt_bias = np.zeros(n)
+        self._push = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n))  # start, end, force
+        self._force = np.zeros(n)  # this step's push on each env (N)
+        self._torque_noise = np.zeros(n)  # this step's standard normal draws
+        self._obs_noise = np.zeros((n, 4))
+        self._terms = np.zeros((6, n))  # the numba kernel's cost terms and their sum
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._prev_done = np.zeros(n, dtype=bool)
+        self._warned_divergence = False
         self._renderer = None
 
     @property
     def state(self) -> np.ndarray | None:
-        """float64 copy of the states, shape (num_envs, 4)."""
+        """float64 copy of the true states, shape (num_envs, 4)."""
         return None if self._state is None else self._state.T.copy()
 
     @property
-    def params(self) -> SegwayParams:
+    def params(self):
+        """The nominal machine (each env's own machine is in ``machines``)."""
         return self.task.params
+
+    @property
+    def machines(self) -> dict[str, np.ndarray]:
+        """Each env's machine of its current episode: {field: array (num_envs,)} (copies)."""
+        # Row by row: small copies reuse heap memory, where one (8, N) block would be fresh pages every step.
+        return {name: row.copy() for name, row in zip(PARAM_FIELDS, self._machine, strict=True)}
 
     @property
     def dt(self) -> float:
@@ -136,90 +161,183 @@ class SegwayVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
             if self._state is None:
                 raise ResetNeeded("Call reset() without a reset_mask first.")
-        else:
+        partial = mask
+        if mask is None:
             mask = np.ones(self.num_envs, dtype=bool)
+        start = None
         if "state" in options:
             start = self.task.validate_start(options["state"], shape=(self.num_envs, 4))[mask]
-        else:
-            start = self.task.sample_start(self.np_random, int(mask.sum()))
         if self._state is None:
             self._state = np.zeros((4, self.num_envs))
-        self._state[:, mask] = start.T
-        self._torque[mask] = 0.0
-        self._steps[mask] = 0
-        self._prev_done[mask] = False
-        obs, _, _, info = self._observe(np.zeros(self.num_envs))
+        self._begin_episodes(mask, start)
+        obs, _, _, info = self._observe(np.zeros(self.num_envs), mask, partial)
         return obs, info
+
+    def _begin_episodes(self, mask: np.ndarray, start: np.ndarray | None) -> None:
+        """New episodes for the masked envs, from the task's draws (starts drawn unless given)."""
+        index = np.flatnonzero(mask)  # integer indexing: faster than a mask for the few envs of an autoreset
+        episodes = self.task.sample_episodes(self.np_random, len(index), start)
+        self._state[:, index] = episodes.start.T
+        if episodes.machine is not None:
+            self._machine[np.ix_(self._machine_rows, index)] = episodes.machine
+        if episodes.tilt_bias is not None:
+            self._tilt_bias[index] = episodes.tilt_bias
+        if episodes.push is not None:
+            for array, values in zip(self._push, episodes.push, strict=True):
+                array[index] = values
+        self._torque[index] = 0.0
+        self._history[:, index] = 0.0
+        self._steps[index] = 0
+        self._prev_done[index] = False
 
     def step(self, actions):
         if self._state is None:
             raise ResetNeeded("Call reset() before step().")
-        a = self._validate_actions(actions)
-        resetting = self._prev_done
-        torque = a * self.task.params.max_torque
-        self._advance(torque)
+        a = validate_batch(actions, self.num_envs)
+        task, rng = self.task, self.np_random
+        resetting = self._prev_done.copy()  # _begin_episodes clears _prev_done
+        any_resetting = bool(resetting.any())
+        if task.actuator.torque_noise > 0:
+            self._draw_normals(self._torque_noise, ~resetting if any_resetting else None)
+        self._advance(a)
         self._steps += 1
-        if resetting.any():
-            count = int(resetting.sum())
-            self._state[:, resetting] = self.task.sample_start(self.np_random, count).T
-            self._steps[resetting] = 0
+        if task.pushes.enabled:
+            ended = self._steps == self._push[1]
+            if any_resetting:
+                ended &= ~resetting
+            if ended.any():
+                for array, values in zip(self._push, task.pushes.schedule(rng, self._steps[ended], task.dt),
+                                         strict=True):
+                    array[ended] = values
+        if any_resetting:
+            self._begin_episodes(resetting, None)
             a[resetting] = 0.0
-            torque[resetting] = 0.0
-        self._torque = torque
-
-        obs, reward, terminated, info = self._observe(a)
+            self._force[resetting] = 0.0
+        obs, reward, terminated, info = self._observe(a, resetting if any_resetting else None)
         truncated = self._steps >= self.max_episode_steps
-        if resetting.any():
+        if any_resetting:
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
         self._prev_done = terminated | truncated
         return obs, reward, terminated, truncated, info
 
-    def _advance(self, torque: np.ndarray) -> None:
-        """Integrate every env over dt in place, with the same physics functions on either backend."""
+    def _draw_normals(self, out: np.ndarray, where: np.ndarray | None = None) -> None:
+        """Standard normal draws from the batch's generator into the rows of ``out`` (only those ``where``
+        is True, in env order; the others keep their values)."""
         if self.backend == "numba":
-            self._kernels.integrate(self._state, torque, self.task.dt, self.task.substeps, self._params_tuple)
+            if where is None:
+                _kernels().standard_normals(self.np_random, out.reshape(-1))
+            else:
+                _kernels().standard_normals_where(self.np_random, out.reshape(len(out), -1), where)
+        elif where is None:
+            self.np_random.standard_normal(out=out)
+        else:
+            out[where] = self.np_random.standard_normal((int(where.sum()), *out.shape[1:]))
+
+    def _segway(self) -> tuple[physics.Model, np.ndarray | float]:
+        """(physics.Model, max_torque) of every env for the numpy backend: arrays with machine randomisation."""
+        if not self.task.machine.enabled:
+            return self._nominal_machine
+        params = ParamsTuple(*self._machine)
+        return physics.model(params), params.max_torque
+
+    def _advance(self, a: np.ndarray) -> None:
+        """One step of every env in place: actuator, push and physics, the same functions on either backend."""
+        task = self.task
+        push_start, push_end, push_force = self._push
+        if self.backend == "numba":
+            actuator, pushes = task.actuator, task.pushes.enabled
+            # The torque array goes into the kernel only where it is more than action × max_torque.
+            in_kernel = task.machine.enabled or actuator.motor_time_constant > 0 or actuator.torque_noise > 0
+            _kernels().advance(
+                self._state, a, *self._nominal_machine, task.dt, task.substeps,
+                torque=self._torque if in_kernel else None,
+                machines=self._machine if task.machine.enabled else None,
+                history=self._history if task.history_length > 1 else None, action_delay=actuator.action_delay,
+                noise=self._torque_noise if actuator.torque_noise > 0 else None, torque_noise=actuator.torque_noise,
+                pushes=self._push if pushes else None, steps=self._steps if pushes else None,
+                force=self._force if pushes else None,
+                time_constant=actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
+            if not in_kernel:
+                np.multiply(self._history[actuator.action_delay] if task.history_length > 1 else a,
+                            task.params.max_torque, out=self._torque)
             return
-        stepped = physics.integrate(tuple(self._state), torque, self.task.dt, self.task.substeps,
-                                    self.task.params, np.sin, np.cos)
-        for row, values in enumerate(stepped):
+        history = self._history
+        history[1:] = history[:-1]
+        history[0] = a
+        segway, max_torque = self._segway()
+        command = disturbances.motor_command(history[task.actuator.action_delay], max_torque,
+                                             self._torque_noise, task.actuator.torque_noise, np.minimum, np.maximum)
+        force = 0.0
+        if task.pushes.enabled:
+            force = self._force
+            force[:] = disturbances.push_at(self._steps, push_start, push_end, push_force)
+        state = tuple(self._state)
+        if task.actuator.motor_time_constant > 0:
+            state, self._torque[:] = physics.integrate_lagged(
+                state, self._torque, command, task.actuator.motor_time_constant, task.dt, task.substeps, segway,
+                np.sin, np.cos, force)
+        else:
+            state = physics.integrate(state, command, task.dt, task.substeps, segway, np.sin, np.cos, force)
+            self._torque[:] = command
+        for row, values in enumerate(state):
             self._state[row] = values
 
-    def _validate_actions(self, actions) -> np.ndarray:
-        try:
-            a = np.array(actions, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"actions must be numbers of shape ({self.num_envs}, 1), got {actions!r}") from error
-        if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), got {a.shape}")
-        a = a.reshape(self.num_envs)
-        if not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.isfinite(a))
-            raise ValueError(f"actions must be finite; envs {bad[:10].tolist()} got NaN or inf")
-        return np.clip(a, -1.0, 1.0, out=a)
+    def _observe(self, a: np.ndarray, new_episodes: np.ndarray | None, only: np.ndarray | None = None):
+        """(obs, reward, terminated, info) of the current states under the clipped actions ``a``.
 
-    def _observe(self, a: np.ndarray):
-        """(obs, reward, terminated, info) of the current states under the clipped actions ``a``."""
+        ``new_episodes`` marks the envs that have just started an episode (their machine goes into info).
+        With ``only`` (a partial reset), only those envs draw new sensor noise: the others keep their last
+        draws, so their observation is the one they last returned.
+        """
         task, n = self.task, self.num_envs
+        sensor = task.sensor
+        if sensor.noisy:
+            self._draw_normals(self._obs_noise, only)
+        obs = np.empty((n, 4 + task.observe_actions), dtype=np.float32)
         if self.backend == "numba":
-            obs, terms = np.empty((n, 4), dtype=np.float32), np.empty((6, n))
+            terms = self._terms  # filled in place; info gets copies of its rows
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
-            self._kernels.observe(self._state, a, self._params_tuple, self._weights_tuple, task.tilt_limit,
-                                  task.track_limit, obs, terms, energy, reward, terminated)
+            _kernels().observe(
+                self._state, a, self._nominal_machine[0], self._weights_tuple, task.tilt_limit, task.track_limit,
+                obs, terms, energy, reward, terminated, machines=self._machine if task.machine.enabled else None,
+                history=self._history if task.observe_actions else None,
+                tilt_bias=self._tilt_bias if sensor.tilt_bias > 0 else None,
+                noise=self._obs_noise if sensor.noisy else None, obs_noise=sensor.obs_noise,
+                position_resolution=sensor.position_resolution)
             cost = terms[5]
         else:
             state = tuple(self._state)
             terms = cost_terms(state, a, task.weights)
-            cost = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+            cost = total_cost(terms)
             reward = reward_from_cost(cost, task.weights, np.minimum)
-            energy = physics.mechanical_energy(state, task.params, np.cos)
+            energy = physics.mechanical_energy(state, self._segway()[0], np.cos)
             terminated = is_terminal(state[0], state[1], task.tilt_limit, task.track_limit)
-            obs = self._state.T.astype(np.float32)
-        info = dict(zip(COST_TERMS, terms[:5], strict=True))
-        info["cost"] = cost
+            reading = state
+            if sensor.enabled:
+                reading = disturbances.sense(state, self._tilt_bias, tuple(self._obs_noise.T), sensor.obs_noise,
+                                             sensor.position_resolution, np.floor)
+            reading = np.stack(reading, axis=1)
+            if terminated.any():
+                reading[terminated] = np.nan_to_num(np.clip(reading[terminated], -OBSERVATION_BOUND,
+                                                            OBSERVATION_BOUND), nan=0.0)
+            obs[:, :4] = reading
+            obs[:, 4:] = self._history[:task.observe_actions].T
+        # The energy is finite exactly when every state is (its sum, unless that overflows: also divergence).
+        if not self._warned_divergence and not np.isfinite(energy.sum()):
+            self._warned_divergence = True
+            logger.warn("the simulation diverged (a non-finite state) in some envs: their episodes end; "
+                        "a smaller dt or more substeps may help")
+        info = {term: values.copy() for term, values in zip(COST_TERMS, terms[:5], strict=True)}
+        info["cost"] = cost.copy()
         info["torque"] = self._torque.copy()
         info["energy"] = energy
+        if task.pushes.enabled:
+            info["push_force"] = self._force.copy()
+        if task.machine.enabled and new_episodes is not None:
+            info[PARAMS_INFO] = self.machines
+            info[f"_{PARAMS_INFO}"] = new_episodes.copy()
         return obs, reward, terminated, info
 
     def render(self):
@@ -240,7 +358,8 @@ class SegwayVectorEnv(VectorEnv):
         tiles = []
         for i in range(rows * columns):
             if i < shown:
-                self._renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt)
+                self._renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt,
+                                    push_force=self._force[i])
                 tiles.append(self._renderer.to_array())
             else:
                 tiles.append(np.full_like(tiles[0], 255))

@@ -15,7 +15,23 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from segway_gym.envs.task import PARAMS_INFO
 from segway_gym.envs.vector import SegwayVectorEnv
+
+
+def _per_env(info: dict, num_envs: int) -> list[dict[str, Any]]:
+    """A vector env's info (arrays over the envs, and dicts of them) as one dict of floats per env."""
+    infos: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+    for key, values in info.items():
+        if key.startswith("_"):
+            continue
+        mask = info.get(f"_{key}")
+        for i in range(num_envs) if mask is None else np.flatnonzero(mask):
+            if isinstance(values, dict):
+                infos[i][key] = {name: float(column[i]) for name, column in values.items()}
+            else:
+                infos[i][key] = float(values[i])
+    return infos
 
 
 class SegwaySB3VecEnv(VecEnv):
@@ -48,14 +64,17 @@ class SegwaySB3VecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         done = terminated | truncated
-        infos: list[dict[str, Any]] = [
-            {key: float(values[i]) for key, values in info.items()} for i in range(self.num_envs)
-        ]
+        infos = _per_env(info, self.num_envs)
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            obs, _ = self.venv.reset(options={"reset_mask": done})
+            reset_obs, reset_info = self.venv.reset(options={"reset_mask": done})
+            obs[done] = reset_obs[done]
+            if PARAMS_INFO in reset_info:  # the new episodes' machines
+                for i, params in enumerate(_per_env({PARAMS_INFO: reset_info[PARAMS_INFO]}, self.num_envs)):
+                    if done[i]:
+                        infos[i].update(params)
         return obs, reward.astype(np.float32), done, infos
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:

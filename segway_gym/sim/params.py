@@ -1,15 +1,25 @@
-"""Physical parameters of the Segway model (the seed's symbols in brackets)."""
+"""Physical parameters of the Segway model (the seed's symbols in brackets).
+
+The symbols, the model and where the default figures come from are explained
+on the project's physics page, ``docs/physics.md``.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+from typing import NamedTuple
+
+from segway_gym.sim.validation import number
+
+PARAM_LIMITS = (1e-6, 1e6)
+"""Every field must lie in this range, in its SI unit. Nothing wider is a machine, and wider values
+overflow the float arithmetic within a step (a 1e300 N·m motor, say)."""
 
 
 @dataclass(frozen=True, slots=True)
 class SegwayParams:
-    """Physical parameters of the planar Segway of ``shared/seed/segway_lagrange.md``.
+    """Physical parameters of the planar Segway (``docs/physics.md``).
 
     The defaults describe a full-size Segway PT carrying an adult rider. They are
     rounded, representative figures, not a measured machine: the published Segway
@@ -22,6 +32,15 @@ class SegwayParams:
     With these numbers the upright is unstable with a time constant of about
     0.2 s (one real eigenvalue near +5.1 1/s), zero torque falls within a second
     or so, and a 200 N·m motor limit lets LQR catch the default starting states.
+
+    Every field must be a number in :data:`PARAM_LIMITS` (ValueError naming it otherwise):
+
+    >>> SegwayParams(body_mass=80).body_mass
+    80.0
+    >>> SegwayParams(max_torque=1e300)
+    Traceback (most recent call last):
+    ...
+    ValueError: SegwayParams.max_torque must be a finite number in [1e-06, 1e+06], got 1e+300
     """
 
     wheel_mass: float = 10.0
@@ -43,22 +62,41 @@ class SegwayParams:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"SegwayParams.{field.name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(
-                    f"SegwayParams.{field.name} must be finite and positive, got {value!r}"
-                )
-            # Store plain floats so the physics never sees numpy scalars or ints.
-            object.__setattr__(self, field.name, float(value))
+            # Plain floats, so the physics never sees numpy scalars or ints.
+            value = number(f"SegwayParams.{field.name}", getattr(self, field.name), *PARAM_LIMITS)
+            object.__setattr__(self, field.name, value)
 
     def replace(self, **changes: float) -> SegwayParams:
         """A copy with some fields changed (validated like the constructor)."""
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        unknown = set(changes) - set(PARAM_FIELDS)
         if unknown:
             raise ValueError(f"unknown SegwayParams field(s): {sorted(unknown)}")
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)
+
+    def as_tuple(self) -> ParamsTuple:
+        return ParamsTuple(*dataclasses.astuple(self))
+
+
+PARAM_FIELDS = tuple(field.name for field in dataclasses.fields(SegwayParams))
+"""The field names of :class:`SegwayParams`, in order."""
+
+ParamsTuple = NamedTuple("ParamsTuple", [(name, float) for name in PARAM_FIELDS])
+ParamsTuple.__doc__ = """The fields of :class:`SegwayParams` as a plain named tuple: what numba compiles attribute
+access on, and, with arrays as its items, one machine per env of a batch."""
+
+
+def as_params(params) -> SegwayParams:
+    """``params`` as :class:`SegwayParams`: None gives the default machine, a dict is validated field by field."""
+    if params is None:
+        return SegwayParams()
+    if isinstance(params, SegwayParams):
+        return params
+    if isinstance(params, dict):
+        unknown = set(params) - set(PARAM_FIELDS)
+        if unknown:
+            raise ValueError(f"params: unknown SegwayParams field(s) {sorted(unknown)}; fields are {PARAM_FIELDS}")
+        return SegwayParams(**params)
+    raise ValueError(f"params must be a SegwayParams or a dict of its fields, got {params!r}")

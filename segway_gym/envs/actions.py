@@ -1,0 +1,56 @@
+"""Actions at the edge: one rule for both envs, refusing what is not a finite number before anything changes.
+
+Strings (``"0.5"``), booleans and objects are refused, not converted: numpy
+would turn ``"0.5"`` into 0.5 and ``True`` into 1.0 without a word.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_NUMERIC_KINDS = "fiu"  # float, signed and unsigned int: not bool ("b"), str ("U"), object ("O")
+
+
+def _as_numbers(action, name: str, shape: str) -> np.ndarray:
+    if isinstance(action, (str, bytes)):
+        raise ValueError(f"{name} must be numbers of shape {shape}, got the string {action!r}")
+    try:
+        array = np.asarray(action)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be numbers of shape {shape}, got {action!r}") from error
+    if array.dtype.kind not in _NUMERIC_KINDS:
+        raise ValueError(f"{name} must be numbers of shape {shape}, got {array.dtype} values: {action!r}")
+    return array.astype(np.float64, copy=False)
+
+
+def validate_single(action) -> float:
+    """The single action value as a float, clipped to [-1, 1]; ValueError if it is not one finite number."""
+    # Fast path for what SB3 and most users send: a float array of shape (1,).
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        value = action.item()  # a Python float, without the numpy scalar that action[0] builds
+    elif type(action) is float:
+        value = action
+    else:
+        array = _as_numbers(action, "action", "(1,)")
+        if array.size != 1 or array.ndim > 1:
+            raise ValueError(f"action must have shape (1,), got shape {array.shape}")
+        value = float(array.reshape(-1)[0])
+    if not math.isfinite(value):
+        raise ValueError(f"action must be finite, got {action!r}")
+    return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
+
+
+def validate_batch(actions, num_envs: int) -> np.ndarray:
+    """A batch of actions as a fresh float64 array (num_envs,), clipped to [-1, 1]; ValueError otherwise."""
+    if type(actions) is not np.ndarray or actions.dtype.kind not in _NUMERIC_KINDS:
+        actions = _as_numbers(actions, "actions", f"({num_envs}, 1)")
+    if actions.shape not in ((num_envs, 1), (num_envs,)):
+        raise ValueError(f"actions must have shape ({num_envs}, 1) or ({num_envs},), got {actions.shape}")
+    a = actions.astype(np.float64).reshape(num_envs)  # a copy: clipped in place below
+    if not np.isfinite(a.sum()):  # one pass; NaN or inf anywhere makes the sum non-finite
+        bad = np.flatnonzero(~np.isfinite(a))
+        if len(bad) or not np.isfinite(a).all():
+            raise ValueError(f"actions must be finite; envs {bad[:10].tolist()} got NaN or inf")
+    return np.clip(a, -1.0, 1.0, out=a)

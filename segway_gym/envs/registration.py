@@ -1,0 +1,52 @@
+"""The registered env ids and the realistic disturbance set of ``SegwayRobust-v0``.
+
+Where each figure of :data:`ROBUST_DEFAULTS` comes from is in ``docs/physics.md``
+("The robust default"); in short, a Segway PT with riders from 50 to 120 kg, a
+MEMS IMU mounted to within about a degree, a 1024-count wheel encoder, a motor
+drive with a 20 ms torque response and one control step of latency, and a
+passer-by's shove every few seconds.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from segway_gym.envs.task import MAX_EPISODE_STEPS
+
+ROBUST_DEFAULTS = {
+    # A 35 kg chassis with a 50-120 kg rider; the joint centre of gravity 0.7-0.9 m above the axle
+    # (rider height), so l = 1.4-1.8 m; the body inertia about C as a rod m l^2 / 12 over those ranges.
+    "param_ranges": {
+        "body_mass": [85.0, 155.0],
+        "body_length": [1.4, 1.8],
+        "body_inertia": [14.0, 42.0],
+        "wheel_radius": [0.23, 0.25],  # tyre pressure and wear, ±4 %
+        "max_torque": [180.0, 220.0],  # battery charge, ±10 %
+    },
+    # A wheel encoder gives x in 1.5 mm counts (no further noise); a fused IMU tilt with about 0.2°
+    # of noise, a gyro rate with 0.02 rad/s, and x_dot from encoder differences with 0.02 m/s.
+    "obs_noise": [0.0, 0.003, 0.02, 0.02],
+    "tilt_bias": 0.02,  # rad, about 1.1°: the IMU's mounting and calibration
+    "position_resolution": 0.0015,  # m: 2·pi·0.24 m / 1024 counts
+    "motor_time_constant": 0.02,  # s: the drive's current loop and the winding's L/R
+    "action_delay": 1,  # one 10 ms control step between sensing and the torque it commands
+    "torque_noise": 4.0,  # N·m: 2 % of the motor limit, current ripple
+    "push_rate": 0.2,  # one shove every 5 s on average
+    "push_force": [50.0, 150.0],  # N, a person's push
+    "push_duration": 0.2,  # s
+    "observe_actions": 1,  # the command still in flight, which the delay hides
+}
+"""The keyword arguments that ``SegwayRobust-v0`` adds to ``Segway-v0``."""
+
+ENV_IDS = ("Segway-v0", "SegwayRobust-v0")
+
+
+def register_envs() -> None:
+    """Register every env id (idempotent: importing the package twice registers once)."""
+    entry = {"entry_point": "segway_gym.envs.segway:SegwayEnv",
+             "vector_entry_point": "segway_gym.envs.vector:SegwayVectorEnv",
+             "max_episode_steps": MAX_EPISODE_STEPS}
+    if "Segway-v0" not in registry:
+        register(id="Segway-v0", **entry)
+    if "SegwayRobust-v0" not in registry:
+        register(id="SegwayRobust-v0", kwargs=dict(ROBUST_DEFAULTS), **entry)

@@ -1,0 +1,216 @@
+"""What a real Segway has and the nominal model lacks: uncertain machines, sensors, a slow motor, pushes.
+
+Each model is a frozen, validated dataclass whose field names are the env
+keyword arguments that switch it on (all off by default), plus pure functions
+that, like :mod:`segway_gym.sim.physics`, serve Python floats, numpy arrays and
+numba alike, and the draws each needs from a ``numpy.random.Generator``. The
+physics of each item, and where the realistic figures of ``SegwayRobust-v0``
+come from, are on the project's physics page, ``docs/physics.md``.
+
+* :class:`MachineRandomization`: each episode's machine drawn from ranges.
+* :class:`SensorModel`: Gaussian noise per observed component, a per-episode
+  tilt bias (an IMU mounted slightly off), a wheel encoder's quantised x.
+* :class:`ActuatorModel`: a first-order torque lag (integrated with the
+  mechanics, :func:`~segway_gym.sim.physics.integrate_lagged`), a pure delay
+  of whole control steps, and torque noise.
+* :class:`PushModel`: horizontal pushes on the body at its centre of gravity,
+  arriving as a Poisson process; their generalised forces are part of
+  :func:`~segway_gym.sim.physics.forcing`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from segway_gym.sim.params import PARAM_FIELDS, PARAM_LIMITS, SegwayParams
+from segway_gym.sim.validation import integer, interval, non_negative, numbers, positive
+
+
+def _set(instance, name, value) -> None:
+    object.__setattr__(instance, name, value)
+
+
+@dataclass(frozen=True)
+class MachineRandomization:
+    """A new machine every episode: each named :class:`SegwayParams` field uniform in its range.
+
+    Fields that are not named keep the nominal machine's value (the env's ``params``).
+    """
+
+    param_ranges: tuple[tuple[str, float, float], ...] = ()
+    """``{field: [low, high]}`` (or (field, low, high) triples), in the field's unit; each range inside
+    :data:`~segway_gym.sim.params.PARAM_LIMITS`."""
+
+    def __post_init__(self) -> None:
+        ranges = self.param_ranges
+        if ranges is None:
+            ranges = ()
+        if isinstance(ranges, dict):
+            ranges = tuple((name, *bounds) if isinstance(bounds, (list, tuple)) else (name, bounds)
+                           for name, bounds in ranges.items())
+        if not isinstance(ranges, (list, tuple)):
+            raise ValueError(f"param_ranges must map SegwayParams fields to [low, high], got {self.param_ranges!r}")
+        checked = {}
+        for item in ranges:
+            if not isinstance(item, (list, tuple)) or len(item) != 3 or item[0] not in PARAM_FIELDS:
+                raise ValueError(f"param_ranges must map SegwayParams fields ({', '.join(PARAM_FIELDS)}) "
+                                 f"to [low, high], got {item!r}")
+            name = item[0]
+            checked[name] = interval(f"param_ranges[{name!r}]", item[1:], *PARAM_LIMITS)
+        # Field order, so that the draws do not depend on how the mapping was written.
+        _set(self, "param_ranges", tuple((name, *checked[name]) for name in PARAM_FIELDS if name in checked))
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.param_ranges)
+
+    @property
+    def rows(self) -> list[int]:
+        """The randomised fields' indices in :data:`~segway_gym.sim.params.PARAM_FIELDS`."""
+        return [PARAM_FIELDS.index(name) for name, _, _ in self.param_ranges]
+
+    def sample(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """The randomised fields of ``count`` machines, shape (len(rows), count): uniform, field by field."""
+        return np.array([rng.uniform(low, high, count) for _, low, high in self.param_ranges]).reshape(-1, count)
+
+    def machine(self, nominal: SegwayParams, values) -> SegwayParams:
+        """The machine with the randomised fields set to ``values`` (one per field, in order)."""
+        return nominal.replace(**{name: float(v) for (name, _, _), v in zip(self.param_ranges, values, strict=True)})
+
+    def env_kwargs(self) -> dict:
+        return {"param_ranges": {name: [low, high] for name, low, high in self.param_ranges}} if self.enabled else {}
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """What the controller reads instead of the state: the state itself stays exact."""
+
+    obs_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    """Standard deviation of zero-mean Gaussian noise on x, phi, x_dot, phi_dot (m, rad, m/s, rad/s),
+    drawn every step; one number for all four or four numbers."""
+    tilt_bias: float = 0.0
+    """rad: each episode's constant IMU offset on phi, uniform in ±tilt_bias."""
+    position_resolution: float = 0.0
+    """m: a wheel encoder's step; x is read as the nearest multiple of it (0: exact)."""
+
+    def __post_init__(self) -> None:
+        _set(self, "obs_noise", numbers("obs_noise", self.obs_noise, 4, 0.0, 1e3))
+        _set(self, "tilt_bias", non_negative("tilt_bias", self.tilt_bias, 1.0, "rad"))
+        _set(self, "position_resolution", non_negative("position_resolution", self.position_resolution, 10.0, "m"))
+
+    @property
+    def noisy(self) -> bool:
+        return any(self.obs_noise)
+
+    @property
+    def enabled(self) -> bool:
+        return self.noisy or self.tilt_bias > 0 or self.position_resolution > 0
+
+    def sample_bias(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """Each episode's tilt bias (rad); no draw when there is none."""
+        return rng.uniform(-self.tilt_bias, self.tilt_bias, count) if self.tilt_bias > 0 else np.zeros(count)
+
+    def env_kwargs(self) -> dict:
+        return {"obs_noise": list(self.obs_noise), "tilt_bias": self.tilt_bias,
+                "position_resolution": self.position_resolution}
+
+
+def sense(state, tilt_bias, noise, obs_noise, position_resolution, floor=math.floor):
+    """The sensor reading of ``state``: quantised x, biased phi, Gaussian noise on each component.
+
+    ``noise`` is four standard normal draws (floats or arrays), scaled by the
+    standard deviations ``obs_noise``; ``floor`` is ``math.floor`` or ``numpy.floor``.
+    """
+    x, phi, x_dot, phi_dot = state
+    if position_resolution > 0.0:
+        x = position_resolution * floor(x / position_resolution + 0.5)
+    return (x + obs_noise[0] * noise[0], phi + tilt_bias + obs_noise[1] * noise[1],
+            x_dot + obs_noise[2] * noise[2], phi_dot + obs_noise[3] * noise[3])
+
+
+@dataclass(frozen=True)
+class ActuatorModel:
+    """The motor between the policy's action and the torque on the wheel."""
+
+    motor_time_constant: float = 0.0
+    """s: the applied torque follows its command as a first-order lag (0: at once)."""
+    action_delay: int = 0
+    """Control steps between an action and the torque it commands (0: the same step)."""
+    torque_noise: float = 0.0
+    """N·m: standard deviation of Gaussian noise on each step's torque command."""
+
+    def __post_init__(self) -> None:
+        _set(self, "motor_time_constant", non_negative("motor_time_constant", self.motor_time_constant, 10.0, "s"))
+        _set(self, "action_delay", integer("action_delay", self.action_delay, 0, 100))
+        _set(self, "torque_noise", non_negative("torque_noise", self.torque_noise, PARAM_LIMITS[1], "N·m"))
+
+    @property
+    def enabled(self) -> bool:
+        return self.motor_time_constant > 0 or self.action_delay > 0 or self.torque_noise > 0
+
+    def env_kwargs(self) -> dict:
+        return {"motor_time_constant": self.motor_time_constant, "action_delay": self.action_delay,
+                "torque_noise": self.torque_noise}
+
+
+def motor_command(action, max_torque, noise, torque_noise, minimum=min, maximum=max):
+    """The torque command (N·m): ``action`` × ``max_torque`` plus ``torque_noise`` × a standard normal
+    ``noise``, saturated at ±max_torque. ``minimum``/``maximum``: ``min``/``max`` or numpy's."""
+    return minimum(maximum(action * max_torque + torque_noise * noise, -max_torque), max_torque)
+
+
+@dataclass(frozen=True)
+class PushModel:
+    """Horizontal pushes on the body at its centre of gravity C (a shove from a passer-by, a gust).
+
+    Pushes arrive as a Poisson process of rate ``push_rate`` while none is
+    acting, so the number of idle steps before the next one is geometric; each
+    has a magnitude uniform in ``push_force``, a random direction (±x) and lasts
+    ``push_duration`` (rounded to whole steps, at least one).
+    """
+
+    push_rate: float = 0.0
+    """Pushes per second while none is acting (0: no pushes)."""
+    push_force: tuple[float, float] = (50.0, 150.0)
+    """N: [low, high] of each push's magnitude."""
+    push_duration: float = 0.2
+    """s: how long each push lasts."""
+
+    def __post_init__(self) -> None:
+        _set(self, "push_rate", non_negative("push_rate", self.push_rate, 1e3, "1/s"))
+        _set(self, "push_force", interval("push_force", self.push_force, 0.0, PARAM_LIMITS[1], "N"))
+        _set(self, "push_duration", positive("push_duration", self.push_duration, 60.0, "s"))
+
+    @property
+    def enabled(self) -> bool:
+        return self.push_rate > 0
+
+    def duration_steps(self, dt: float) -> int:
+        return max(1, round(self.push_duration / dt))
+
+    def schedule(self, rng: np.random.Generator, now, dt: float):
+        """The next push of each env, idle from step ``now`` (an int array): ``(start, end, force)``.
+
+        Draws, for all these envs at once: the idle steps (geometric), the
+        magnitudes (uniform), the directions. The push acts during steps start <= t < end.
+        """
+        count = len(now)
+        start = now + rng.geometric(-math.expm1(-self.push_rate * dt), count) - 1
+        magnitude = rng.uniform(*self.push_force, count)
+        direction = rng.integers(0, 2, count) * 2 - 1
+        return start, start + self.duration_steps(dt), magnitude * direction
+
+    def env_kwargs(self) -> dict:
+        return {"push_rate": self.push_rate, "push_force": list(self.push_force), "push_duration": self.push_duration}
+
+
+def push_at(step, start, end, force):
+    """The push acting during step ``step``: ``force`` while start <= step < end, else 0 (N)."""
+    return force * ((step >= start) & (step < end))
+
+
+MODELS = (MachineRandomization, SensorModel, ActuatorModel, PushModel)
+"""The disturbance models, each configured by the env keyword arguments that are its field names."""

@@ -1,0 +1,79 @@
+"""Argument checks shared by every layer: each raises ``ValueError`` naming the argument.
+
+Numbers are refused when they are booleans or strings (``"0.5"`` is not a
+number here, and ``True`` is not 1.0), and converted to plain Python floats or
+ints so that nothing downstream sees numpy scalars.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+_REAL = (int, float, np.integer, np.floating)
+
+
+def number(name: str, value, low: float = -math.inf, high: float = math.inf, *,
+           low_open: bool = False, unit: str = "") -> float:
+    """``value`` as a float if it is a finite real number in [low, high] (or (low, high] with ``low_open``)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, _REAL):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    below = value <= low if low_open else value < low
+    if not math.isfinite(value) or below or value > high:
+        raise ValueError(f"{name} must be a finite number in {_interval(low, high, low_open, unit)}, got {value!r}")
+    return value
+
+
+def positive(name: str, value, high: float = math.inf, unit: str = "") -> float:
+    """A finite number > 0 (and <= ``high``)."""
+    return number(name, value, 0.0, high, low_open=True, unit=unit)
+
+
+def non_negative(name: str, value, high: float = math.inf, unit: str = "") -> float:
+    """A finite number >= 0 (and <= ``high``)."""
+    return number(name, value, 0.0, high, unit=unit)
+
+
+def integer(name: str, value, low: int = 1, high: int | None = None) -> int:
+    """``value`` as an int if it is an integer in [low, high] (bools refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < low \
+            or (high is not None and value > high):
+        bound = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
+        if low == 1 and high is None:
+            bound = "a positive integer"
+        raise ValueError(f"{name} must be {bound}, got {value!r}")
+    return int(value)
+
+
+def numbers(name: str, value, size: int, low: float = 0.0, high: float = math.inf, *,
+            broadcast: bool = True, unit: str = "") -> tuple[float, ...]:
+    """One number (repeated, if ``broadcast``) or exactly ``size`` numbers, each finite and in [low, high]."""
+    shapes = "one or " if broadcast else ""
+    message = f"{name} must be {shapes}{size} finite numbers in {_interval(low, high, False, unit)}, got {value!r}"
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(message)
+    items = list(value) if isinstance(value, (Sequence, np.ndarray)) else [value]
+    if broadcast and len(items) == 1:
+        items = items * size
+    if len(items) != size:
+        raise ValueError(message)
+    try:
+        return tuple(number(name, item, low, high) for item in items)
+    except ValueError:
+        raise ValueError(message) from None
+
+
+def interval(name: str, value, low: float = 0.0, high: float = math.inf, unit: str = "") -> tuple[float, float]:
+    """A pair ``[lo, hi]`` with low <= lo <= hi <= high."""
+    lo, hi = numbers(name, value, 2, low, high, broadcast=False, unit=unit)
+    if lo > hi:
+        raise ValueError(f"{name} must be [low, high] with low <= high, got {value!r}")
+    return lo, hi
+
+
+def _interval(low: float, high: float, low_open: bool, unit: str) -> str:
+    text = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+    return f"{text} {unit}" if unit else text
