@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gymnasium.error import DependencyNotInstalled
 from gymnasium.utils.env_checker import check_env as gym_check_env
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -18,13 +18,17 @@ from segway_gym.sim import physics
 from tests.strategies import params as params_strategy
 
 
-def test_gymnasium_env_checker_passes():
-    gym_check_env(SegwayEnv(), skip_render_check=True)
-    gym_check_env(gym.make("Segway-v0").unwrapped, skip_render_check=True)
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("env_id", segway_gym.ENV_IDS)
+def test_gymnasium_env_checker_passes_without_a_warning(env_id):
+    gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+    gym_check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
 
 
-def test_sb3_env_checker_passes():
-    sb3_check_env(SegwayEnv(), warn=True)
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("env_id", segway_gym.ENV_IDS)
+def test_sb3_env_checker_passes_without_a_warning(env_id):
+    sb3_check_env(gym.make(env_id).unwrapped, warn=True)
 
 
 def test_registration_has_a_time_limit_of_1000_steps():
@@ -93,7 +97,8 @@ def test_actions_are_clipped():
     assert info["torque"] == -env.params.max_torque
 
 
-@pytest.mark.parametrize("bad", [np.array([np.nan]), np.array([np.inf]), [-np.inf], np.zeros(2), "a", [[0.1]] * 2])
+@pytest.mark.parametrize("bad", [np.array([np.nan]), np.array([np.inf]), [-np.inf], np.zeros(2), "a", [[0.1]] * 2,
+                                 "0.5", ["0.5"], True, np.array([True]), None, object()])
 def test_bad_actions_raise_and_leave_the_state_alone(bad):
     env = SegwayEnv()
     env.reset(seed=0)
@@ -111,7 +116,7 @@ def test_step_before_reset_raises():
 @pytest.mark.parametrize(
     "state",
     [[0, 0, 0], [0, 0, 0, 0, 0], [0, np.nan, 0, 0], [np.inf, 0, 0, 0], ["a", 0, 0, 0], None,
-     [0, 0.6, 0, 0], [3.5, 0, 0, 0]],
+     [0, 0.6, 0, 0], [3.5, 0, 0, 0], [0, 0, 1e200, 1e200], [0, 0, 0, 101]],
 )
 def test_bad_start_states_raise(state):
     env = SegwayEnv()
@@ -127,7 +132,10 @@ def test_bad_start_states_raise(state):
      ({"reset_noise": float("nan")}, "reset_noise"), ({"tilt_weight": -1}, "tilt_weight"),
      ({"torque_weight": float("nan")}, "torque_weight"), ({"max_cost": 0}, "max_cost"),
      ({"alive_bonus": "x"}, "alive_bonus"), ({"params": {"body_mass": 0}}, "body_mass"),
-     ({"params": 3}, "params"), ({"render_mode": "ascii"}, "render_mode")],
+     ({"params": 3}, "params"), ({"render_mode": "ascii"}, "render_mode"),
+     ({"dt": 1e-320}, "dt"), ({"dt": 1e6}, "dt"), ({"dt": "0.01"}, "dt"), ({"tilt_limit": 4}, "tilt_limit"),
+     ({"substeps": 10**6}, "substeps"), ({"params": {"max_torque": 1e300}}, "max_torque"),
+     ({"params": {"body_mass": 1e-9}}, "body_mass"), ({"params": {"mass": 1}}, "params")],
 )
 def test_bad_constructor_arguments_raise_naming_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -234,6 +242,11 @@ actions_strategy = st.lists(
 @settings(max_examples=40, deadline=None)
 @given(params=params_strategy, seed=st.integers(0, 2**31 - 1), actions=actions_strategy,
        dt=st.sampled_from([0.005, 0.01, 0.02]))
+# Found by hypothesis (seed 9): a light body and a strong motor reach phi = -1.001 in one step, beyond the
+# old bound of 2·tilt_limit, so the terminal observation left the space.
+@example(params=SegwayParams(wheel_mass=1, wheel_radius=0.5, wheel_inertia=1, body_mass=1, body_length=0.25,
+                             body_inertia=0.03125, gravity=1, max_torque=68),
+         seed=0, actions=[np.array([1.0], dtype=np.float32), np.array([0.0], dtype=np.float32)], dt=0.02)
 def test_property_finite_inside_the_space_and_reproducible(params, seed, actions, dt):
     env = SegwayEnv(params=params, dt=dt)
     first = rollout(env, seed, actions)
@@ -258,3 +271,81 @@ def test_property_from_any_valid_start(state, actions):
 
 def test_version():
     assert segway_gym.__version__
+
+
+def test_a_terminal_observation_beyond_twice_the_limits_is_inside_the_space():
+    # The default machine at dt = 0.1 from a valid start reaches phi = 1.354 in one step.
+    env = gym.make("Segway-v0", dt=0.1)
+    env.reset(options={"state": [0, 0.5, 0, 10]})
+    obs, _, terminated, _, _ = env.step(np.zeros(1, dtype=np.float32))
+    assert terminated and obs[1] > 1.0 and env.observation_space.contains(obs)
+
+
+EXTREME = {"params": {"gravity": 1e6, "body_length": 1e-3, "body_inertia": 1e-6}, "dt": 1.0, "tilt_limit": 3.1}
+"""A valid but absurd machine and step (an unstable eigenvalue of 7e4 1/s, one 1 s step) that overflow float
+arithmetic in the second step."""
+
+
+def test_a_diverging_simulation_ends_the_episode_alike_in_both_envs():
+    """A valid step cannot overflow (from inside the limits, one step of EXTREME grows the state ~1e17-fold),
+    but stepping on past the end of an episode can. Both envs step such a state alike: the episode ends,
+    the observation stays in the space, the reward is the worst one, and one warning says why."""
+    from segway_gym import SegwayVectorEnv
+
+    single = SegwayEnv(**EXTREME)
+    single.reset(options={"state": [0.0, 0.01, 0.0, 0.0]})
+    assert single.step(np.zeros(1, dtype=np.float32))[2]  # terminated, with a huge but finite state
+    terminal = single.state
+    with pytest.warns(UserWarning, match="diverged"):
+        obs, reward, terminated, _, info = single.step(np.zeros(1, dtype=np.float32))
+    assert terminated and not np.all(np.isfinite(single.state)) and not np.isfinite(info["energy"])
+    assert single.observation_space.contains(obs) and reward == 0.0
+    for backend in ("numpy", "numba"):
+        batch = SegwayVectorEnv(1, backend=backend, **EXTREME)
+        batch.reset(options={"state": [[0.0, 0.01, 0.0, 0.0]]})
+        batch._state[:, 0] = terminal  # the same state, without the autoreset a batch would do next
+        with pytest.warns(UserWarning, match="diverged"):
+            batch_obs, batch_reward, batch_terminated, _, _ = batch.step(np.zeros((1, 1), dtype=np.float32))
+        assert batch_terminated[0] and batch.single_observation_space.contains(batch_obs[0])
+        np.testing.assert_array_equal(batch_obs[0], obs)
+        np.testing.assert_array_equal(batch.state[0], single.state)
+        assert batch_reward[0] == reward
+
+
+def states_of(env):
+    """Everything an env's next steps depend on, comparable across copies."""
+    return env.reset(seed=None)[0] if env.unwrapped._state is None else env.unwrapped.state
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"render_mode": "rgb_array"}, dict(segway_gym.ROBUST_DEFAULTS)])
+def test_the_env_pickles_and_deep_copies_in_every_state(kwargs):
+    import copy
+    import pickle
+
+    env = gym.make("Segway-v0", **kwargs)
+    stages = []
+    stages.append(("made", copy.deepcopy(env)))
+    env.reset(seed=4)
+    stages.append(("reset", pickle.loads(pickle.dumps(env))))
+    for _ in range(3):
+        env.step(np.array([0.2], dtype=np.float32))
+    if env.render_mode:
+        env.render()  # a pygame surface now exists
+    for name, clone in (("stepped", pickle.loads(pickle.dumps(env))), ("deep copy", copy.deepcopy(env))):
+        # A copy continues exactly as the original: state, generator, buffers and all.
+        actions = np.random.default_rng(0).uniform(-1, 1, (30, 1)).astype(np.float32)
+        for action in actions:
+            a, b = env.step(action), clone.step(action)
+            np.testing.assert_array_equal(a[0], b[0], err_msg=name)
+            assert a[1:4] == b[1:4]
+        if env.render_mode:
+            np.testing.assert_array_equal(env.render(), clone.render())
+        env.reset(seed=4)
+        for _ in range(3):
+            env.step(np.array([0.2], dtype=np.float32))
+        if env.render_mode:
+            env.render()
+    for name, clone in stages:
+        clone.reset(seed=1)
+        assert clone.step(np.zeros(1, dtype=np.float32))[0].shape == env.observation_space.shape, name
+    env.close()

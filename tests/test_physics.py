@@ -24,14 +24,16 @@ def random_params(rng) -> SegwayParams:
 
 @pytest.fixture(scope="module")
 def lagrange_model():
-    """M(q) and f(q, q_dot, u) derived from the seed's energies and forces with sympy.
+    """M(q) and f(q, q_dot, u, F) derived from the seed's energies and forces with sympy.
 
     Energies (1.5), (1.6), (1.10) with the bar mass m (the seed drops it there), (1.11);
-    generalised forces (1.19); Euler-Lagrange (1.3).
+    generalised forces (1.19), plus a horizontal push F on C by virtual work, F·d(x_C)/dq
+    with x_C = x + l/2·sin(phi) (the seed's holonomic constraint); Euler-Lagrange (1.3).
     """
     t = sp.symbols("t")
     # The seed's own symbols, so the derivation reads like the document.
     M, I, R, m, l, theta, g, u = sp.symbols("M I R m l theta g u", positive=True)  # noqa: E741
+    F = sp.symbols("F", real=True)
     x, phi = sp.Function("x")(t), sp.Function("phi")(t)
     x_dot, phi_dot = x.diff(t), phi.diff(t)
     kinetic_wheel = sp.Rational(1, 2) * (M + I / R**2) * x_dot**2
@@ -39,7 +41,8 @@ def lagrange_model():
                    + sp.Rational(1, 2) * theta * phi_dot**2)
     potential = m * g * l / 2 * sp.cos(phi)
     lagrangian = kinetic_wheel + kinetic_bar - potential
-    forces = [u / R, -u]
+    x_c = x + l / 2 * sp.sin(phi)
+    forces = [u / R + F * x_c.diff(x), -u + F * x_c.diff(phi)]
     equations = [
         sp.diff(lagrangian.diff(q.diff(t)), t) - lagrangian.diff(q) - force
         for q, force in zip([x, phi], forces, strict=True)
@@ -49,7 +52,7 @@ def lagrange_model():
     equations = [e.subs(substitutions).subs({x_dot: xv, phi_dot: pv}).subs({x: xa, phi: pa}) for e in equations]
     mass = sp.Matrix(equations).jacobian([xacc, pacc])
     forcing = -sp.Matrix(equations).subs({xacc: 0, pacc: 0})
-    symbols = (pa, pv, u, M, R, I, m, l, theta, g)
+    symbols = (pa, pv, u, F, M, R, I, m, l, theta, g)
     return sp.lambdify(symbols, sp.simplify(mass), "numpy"), sp.lambdify(symbols, sp.simplify(forcing), "numpy")
 
 
@@ -58,17 +61,18 @@ def test_mass_matrix_and_forcing_match_the_symbolic_derivation(lagrange_model):
     for _ in range(50):
         p = random_params(RNG)
         phi, phi_dot, torque = RNG.uniform(-3, 3), RNG.uniform(-10, 10), RNG.uniform(-300, 300)
-        args = (phi, phi_dot, torque, p.wheel_mass, p.wheel_radius, p.wheel_inertia,
+        force = RNG.uniform(-500, 500)
+        args = (phi, phi_dot, torque, force, p.wheel_mass, p.wheel_radius, p.wheel_inertia,
                 p.body_mass, p.body_length, p.body_inertia, p.gravity)
         expected_mass = np.array(mass_fn(*args), dtype=float)
         expected_forcing = np.array(forcing_fn(*args), dtype=float).reshape(2)
         m_xx, m_xphi, m_phiphi = physics.mass_matrix(phi, physics.model(p))
         np.testing.assert_allclose([[m_xx, m_xphi], [m_xphi, m_phiphi]], expected_mass, rtol=1e-12)
         segway = physics.model(p)
-        np.testing.assert_allclose(physics.forcing(phi, phi_dot, torque, segway), expected_forcing,
+        np.testing.assert_allclose(physics.forcing(phi, phi_dot, torque, segway, force=force), expected_forcing,
                                    rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(
-            physics.accelerations(phi, phi_dot, torque, physics.model(p)),
+            physics.accelerations(phi, phi_dot, torque, segway, force=force),
             np.linalg.solve(expected_mass, expected_forcing), rtol=1e-9, atol=1e-9,
         )
 
@@ -123,6 +127,59 @@ def test_power_balance_with_torque():
                        - physics.mechanical_energy(tuple(state - h * derivative), physics.model(p))) / (2 * h)
         power = physics.motor_power(tuple(state), torque, physics.model(p))
         assert energy_rate == pytest.approx(power, rel=1e-5, abs=1e-5 * (1 + abs(power)))
+
+
+def test_power_balance_with_a_push():
+    """A push F on C adds its power F·v_C,x, v_C,x = x_dot + l/2·cos(phi)·phi_dot (eq. 1.8), to the motor's."""
+    for _ in range(50):
+        p = random_params(RNG)
+        segway = physics.model(p)
+        state = np.array([RNG.uniform(-1, 1), RNG.uniform(-1.5, 1.5), RNG.uniform(-3, 3), RNG.uniform(-3, 3)])
+        torque, force = RNG.uniform(-p.max_torque, p.max_torque), RNG.uniform(-300, 300)
+        derivative = np.array(physics.state_derivative(tuple(state), torque, segway, force=force))
+        h = 1e-6
+        energy_rate = (physics.mechanical_energy(tuple(state + h * derivative), segway)
+                       - physics.mechanical_energy(tuple(state - h * derivative), segway)) / (2 * h)
+        push_power = force * (state[2] + 0.5 * p.body_length * math.cos(state[1]) * state[3])
+        power = physics.motor_power(tuple(state), torque, segway) + push_power
+        assert energy_rate == pytest.approx(power, rel=1e-5, abs=1e-5 * (1 + abs(power)))
+
+
+def lagged_reference(start, command, time_constant, duration, p):
+    """The 5-state ODE of mechanics and motor (u' = (command - u)/tau), integrated by DOP853 at 1e-13."""
+    segway = physics.model(p)
+
+    def rhs(_, y):
+        return (*physics.state_derivative(tuple(y[:4]), y[4], segway), (command - y[4]) / time_constant)
+
+    return scipy.integrate.solve_ivp(rhs, (0, duration), [*start, 0.0], method="DOP853",
+                                     rtol=1e-13, atol=1e-13).y[:, -1]
+
+
+def test_lagged_torque_matches_the_five_state_ode_at_fourth_order():
+    p = SegwayParams()
+    segway = physics.model(p)
+    start, command, tau, duration = (0.0, 0.1, 0.2, -0.3), 60.0, 0.05, 0.4
+    reference = lagged_reference(start, command, tau, duration, p)
+    errors = []
+    for steps in (20, 40, 80, 160):
+        state, torque = start, 0.0
+        for _ in range(steps):
+            state, torque = physics.integrate_lagged(state, torque, command, tau, duration / steps, 1, segway)
+        # The torque is the lag's exact solution, to round-off.
+        assert torque == pytest.approx(command * (1 - math.exp(-duration / tau)), rel=1e-12)
+        errors.append(np.abs(np.array(state) - reference[:4]).max())
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert errors[-1] < 1e-8 and np.all((orders > 3.8) & (orders < 4.2)), (errors, orders)
+
+
+def test_substeps_of_a_lagged_step_are_lagged_steps():
+    segway = physics.model(SegwayParams())
+    state, torque = (0.1, 0.2, -0.3, 0.4), 10.0
+    two = physics.integrate_lagged(state, torque, 50.0, 0.03, 0.02, 2, segway)
+    half = physics.integrate_lagged(state, torque, 50.0, 0.03, 0.01, 1, segway)
+    manual = physics.integrate_lagged(half[0], half[1], 50.0, 0.03, 0.01, 1, segway)
+    assert two == manual
 
 
 def test_energy_change_over_a_trajectory_equals_the_work_done():

@@ -16,10 +16,15 @@ backends see the same noise, at a third of numpy's cost per draw.
 
 Needs ``pip install "segway-gym[fast]"``. Costs: importing numba (about 0.5 s)
 and compiling on first use (a few seconds, then loaded from numba's on-disk
-cache, ``cache=True``).
+cache, ``cache=True``). numba's cache key is the kernel's own bytecode and
+closure, not the modules it compiles in; the kernels therefore close over a
+digest of those modules' sources, so that editing the physics recompiles them.
 """
 
 from __future__ import annotations
+
+import hashlib
+import inspect
 
 import numba
 from numba.extending import register_jitable
@@ -39,6 +44,10 @@ for _function in (physics.model, physics.mass_matrix, physics.forcing, physics.e
 
 OBSERVATION_BOUND = task.OBSERVATION_BOUND
 
+SOURCES_DIGEST = hashlib.sha256(b"".join(
+    inspect.getsource(module).encode() for module in (physics, disturbances, reward_module, task))).hexdigest()
+"""A digest of the modules the kernels compile in; part of their cache key (see above)."""
+
 
 @register_jitable
 def machine_at(machines, i):
@@ -48,114 +57,128 @@ def machine_at(machines, i):
     return physics.model(params), params.max_torque
 
 
-@numba.njit(cache=True)
-def standard_normals(rng, out):
-    """Fill the 1-D ``out`` with standard normal draws from ``rng``, in order (one thread: a generator
-    has one stream)."""
-    for i in range(out.shape[0]):
-        out[i] = rng.standard_normal()
+def _kernels(digest: str):
+    """The compiled kernels, closed over ``digest`` (:data:`SOURCES_DIGEST`)."""
+
+    @numba.njit(cache=True)
+    def standard_normals(rng, out):
+        """Fill the 1-D ``out`` with standard normal draws from ``rng``, in order (one thread: a generator
+        has one stream)."""
+        digest  # noqa: B018  (a closure cell: part of the cache key)
+        for i in range(out.shape[0]):
+            out[i] = rng.standard_normal()
 
 
-@numba.njit(cache=True)
-def standard_normals_where(rng, out, where):
-    """Draw standard normals from ``rng`` into the rows of the (N, ...) ``out`` where ``where`` is True,
-    in order; the other rows keep their values."""
-    for i in range(out.shape[0]):
-        if where[i]:
-            for k in range(out.shape[1]):
-                out[i, k] = rng.standard_normal()
+    @numba.njit(cache=True)
+    def standard_normals_where(rng, out, where):
+        """Draw standard normals from ``rng`` into the rows of the (N, ...) ``out`` where ``where`` is True,
+        in order; the other rows keep their values."""
+        digest  # noqa: B018
+        for i in range(out.shape[0]):
+            if where[i]:
+                for k in range(out.shape[1]):
+                    out[i, k] = rng.standard_normal()
 
 
-@numba.njit(cache=True, parallel=True)
-def advance(state, action, segway, max_torque, dt, substeps, torque=None, machines=None, history=None, action_delay=0,
-            noise=None, torque_noise=0.0, pushes=None, steps=None, force=None, time_constant=None):
-    """One control step of every env, in place.
+    @numba.njit(cache=True, parallel=True)
+    def advance(state, action, segway, max_torque, dt, substeps, torque=None, machines=None, history=None,
+                action_delay=0, noise=None, torque_noise=0.0, pushes=None, steps=None, force=None, time_constant=None):
+        """One control step of every env, in place.
 
-    The models that are off are passed as None, and numba compiles them out of
-    the loop: the nominal step reads and writes nothing but the state and the
-    action, a loop shape that LLVM vectorises (four envs per instruction, about
-    twice as fast). Any model on makes the loop scalar.
+        The models that are off are passed as None, and numba compiles them out of
+        the loop: the nominal step reads and writes nothing but the state and the
+        action, a loop shape that LLVM vectorises (four envs per instruction, about
+        twice as fast). Any model on makes the loop scalar.
 
-    * ``segway``, ``max_torque``: the machine of every env (a ``physics.Model`` and N·m), unless
-      ``machines`` (8, N) gives each env its own.
-    * ``torque`` (N,): receives the applied torque (and holds the motor lag's state); None: the
-      caller sets it (it is ``action`` × ``max_torque`` on the nominal machine).
-    * ``history`` (L, N): the last actions, shifted by one with the clipped
-      ``action`` in row 0; the command is row ``action_delay`` (else ``action``).
-    * ``noise`` (N,): standard normal draws, times ``torque_noise`` (N·m) on the command, which is
-      then saturated at ±max_torque (without noise, the clipped action cannot pass it).
-    * ``pushes``: the (start, end, force) arrays of each env's push, ``steps``
-      (N,) the step counts; ``force`` (N,) receives each env's push of this step.
-    * ``time_constant`` (s): the motor lag.
-    """
-    for i in numba.prange(state.shape[1]):
-        if history is not None:
-            for j in range(history.shape[0] - 1, 0, -1):
-                history[j, i] = history[j - 1, i]
-            history[0, i] = action[i]
-            commanded = history[action_delay, i]
-        else:
-            commanded = action[i]
-        if machines is not None:
-            segway_i, max_torque_i = machine_at(machines, i)
-        else:
-            segway_i, max_torque_i = segway, max_torque
-        if noise is not None:
-            command = disturbances.motor_command(commanded, max_torque_i, noise[i], torque_noise)
-        else:
-            command = commanded * max_torque_i
-        if pushes is not None:
-            push = disturbances.push_at(steps[i], pushes[0][i], pushes[1][i], pushes[2][i])
-            force[i] = push
-        else:
-            push = 0.0
-        s = (state[0, i], state[1, i], state[2, i], state[3, i])
-        if time_constant is not None:
-            moved, applied = physics.integrate_lagged(s, torque[i], command, time_constant, dt, substeps, segway_i,
-                                                      force=push)
-        else:
-            moved = physics.integrate(s, command, dt, substeps, segway_i, force=push)
-            applied = command
-        if torque is not None:
-            torque[i] = applied
-        state[0, i] = moved[0]
-        state[1, i] = moved[1]
-        state[2, i] = moved[2]
-        state[3, i] = moved[3]
+        * ``segway``, ``max_torque``: the machine of every env (a ``physics.Model`` and N·m), unless
+          ``machines`` (8, N) gives each env its own.
+        * ``torque`` (N,): receives the applied torque (and holds the motor lag's state); None: the
+          caller sets it (it is ``action`` × ``max_torque`` on the nominal machine).
+        * ``history`` (L, N): the last actions, shifted by one with the clipped
+          ``action`` in row 0; the command is row ``action_delay`` (else ``action``).
+        * ``noise`` (N,): standard normal draws, times ``torque_noise`` (N·m) on the command, which is
+          then saturated at ±max_torque (without noise, the clipped action cannot pass it).
+        * ``pushes``: the (start, end, force) arrays of each env's push, ``steps``
+          (N,) the step counts; ``force`` (N,) receives each env's push of this step.
+        * ``time_constant`` (s): the motor lag.
+        """
+        digest  # noqa: B018
+        for i in numba.prange(state.shape[1]):
+            if history is not None:
+                for j in range(history.shape[0] - 1, 0, -1):
+                    history[j, i] = history[j - 1, i]
+                history[0, i] = action[i]
+                commanded = history[action_delay, i]
+            else:
+                commanded = action[i]
+            if machines is not None:
+                segway_i, max_torque_i = machine_at(machines, i)
+            else:
+                segway_i, max_torque_i = segway, max_torque
+            if noise is not None:
+                command = disturbances.motor_command(commanded, max_torque_i, noise[i], torque_noise)
+            else:
+                command = commanded * max_torque_i
+            if pushes is not None:
+                push = disturbances.push_at(steps[i], pushes[0][i], pushes[1][i], pushes[2][i])
+                force[i] = push
+            else:
+                push = 0.0
+            s = (state[0, i], state[1, i], state[2, i], state[3, i])
+            if time_constant is not None:
+                moved, applied = physics.integrate_lagged(s, torque[i], command, time_constant, dt, substeps, segway_i,
+                                                          force=push)
+            else:
+                moved = physics.integrate(s, command, dt, substeps, segway_i, force=push)
+                applied = command
+            if torque is not None:
+                torque[i] = applied
+            state[0, i] = moved[0]
+            state[1, i] = moved[1]
+            state[2, i] = moved[2]
+            state[3, i] = moved[3]
 
 
-@numba.njit(cache=True, parallel=True)
-def observe(state, action, segway, weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
-            machines=None, history=None, tilt_bias=None, noise=None, obs_noise=(0.0, 0.0, 0.0, 0.0),
-            position_resolution=0.0):
-    """Fill, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
-    ``reward`` (N,) and ``terminated`` (N,) from the true (4, N) ``state``; and ``obs`` (N, 4 + L)
-    float32: the sensor's reading of the state, then the first L rows of ``history`` (the last actions).
+    @numba.njit(cache=True, parallel=True)
+    def observe(state, action, segway, weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
+                machines=None, history=None, tilt_bias=None, noise=None, obs_noise=(0.0, 0.0, 0.0, 0.0),
+                position_resolution=0.0):
+        """Fill, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
+        ``reward`` (N,) and ``terminated`` (N,) from the true (4, N) ``state``; and ``obs`` (N, 4 + L)
+        float32: the sensor's reading of the state, then the first L rows of ``history`` (the last actions).
 
-    As in :func:`advance`, the models that are off are None: ``machines`` (8, N) (else every env is
-    ``segway``), ``tilt_bias`` (N,), ``noise`` (N, 4) of standard normals (times the standard deviations
-    ``obs_noise``).
-    """
-    observed_actions = obs.shape[1] - 4
-    for i in numba.prange(state.shape[1]):
-        s = (state[0, i], state[1, i], state[2, i], state[3, i])
-        segway_i = machine_at(machines, i)[0] if machines is not None else segway
-        costs = reward_module.cost_terms(s, action[i], weights)
-        cost = reward_module.total_cost(costs)
-        for k in range(5):
-            terms[k, i] = costs[k]
-        terms[5, i] = cost
-        reward[i] = reward_module.reward_from_cost(cost, weights)
-        energy[i] = physics.mechanical_energy(s, segway_i)
-        done = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
-        terminated[i] = done
-        reading = s
-        if noise is not None or tilt_bias is not None or position_resolution > 0.0:
-            draws = (noise[i, 0], noise[i, 1], noise[i, 2], noise[i, 3]) if noise is not None else (0.0, 0.0, 0.0, 0.0)
-            bias = tilt_bias[i] if tilt_bias is not None else 0.0
-            reading = disturbances.sense(s, bias, draws, obs_noise, position_resolution)
-        for k in range(4):
-            obs[i, k] = task.in_bounds(reading[k], OBSERVATION_BOUND) if done else reading[k]
-        if history is not None:
-            for j in range(observed_actions):
-                obs[i, 4 + j] = history[j, i]
+        As in :func:`advance`, the models that are off are None: ``machines`` (8, N) (else every env is
+        ``segway``), ``tilt_bias`` (N,), ``noise`` (N, 4) of standard normals (times the standard deviations
+        ``obs_noise``).
+        """
+        digest  # noqa: B018
+        observed_actions = obs.shape[1] - 4
+        for i in numba.prange(state.shape[1]):
+            s = (state[0, i], state[1, i], state[2, i], state[3, i])
+            segway_i = machine_at(machines, i)[0] if machines is not None else segway
+            costs = reward_module.cost_terms(s, action[i], weights)
+            cost = reward_module.total_cost(costs)
+            for k in range(5):
+                terms[k, i] = costs[k]
+            terms[5, i] = cost
+            reward[i] = reward_module.reward_from_cost(cost, weights)
+            energy[i] = physics.mechanical_energy(s, segway_i)
+            done = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
+            terminated[i] = done
+            reading = s
+            if noise is not None or tilt_bias is not None or position_resolution > 0.0:
+                draws = (0.0, 0.0, 0.0, 0.0)
+                if noise is not None:
+                    draws = (noise[i, 0], noise[i, 1], noise[i, 2], noise[i, 3])
+                bias = tilt_bias[i] if tilt_bias is not None else 0.0
+                reading = disturbances.sense(s, bias, draws, obs_noise, position_resolution)
+            for k in range(4):
+                obs[i, k] = task.in_bounds(reading[k], OBSERVATION_BOUND) if done else reading[k]
+            if history is not None:
+                for j in range(observed_actions):
+                    obs[i, 4 + j] = history[j, i]
+
+    return standard_normals, standard_normals_where, advance, observe
+
+
+standard_normals, standard_normals_where, advance, observe = _kernels(SOURCES_DIGEST)

@@ -82,5 +82,9 @@ def total_cost(terms):
 
 
 def reward_from_cost(cost, weights, minimum=min):
-    """alive_bonus - min(cost, max_cost)."""
-    return weights.alive_bonus - minimum(cost, weights.max_cost)
+    """alive_bonus - min(cost, max_cost); a NaN cost (a diverged state) counts as max_cost.
+
+    ``minimum`` is ``min`` for floats (``min(max_cost, nan)`` is max_cost) and
+    ``numpy.fmin`` for arrays (which ignores NaN).
+    """
+    return weights.alive_bonus - minimum(weights.max_cost, cost)

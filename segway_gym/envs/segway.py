@@ -11,7 +11,15 @@ from gymnasium.error import ResetNeeded
 
 from segway_gym.envs.actions import validate_single
 from segway_gym.envs.reward import cost_terms, reward_from_cost, total_cost
-from segway_gym.envs.task import OBSERVATION_BOUND, PARAMS_INFO, SegwayTask, check_render_mode, in_bounds, is_terminal
+from segway_gym.envs.task import (
+    OBSERVATION_BOUND,
+    PARAMS_INFO,
+    SegwayTask,
+    check_render_mode,
+    in_bounds,
+    is_terminal,
+    warn_diverged,
+)
 from segway_gym.sim import disturbances, physics
 from segway_gym.sim.params import SegwayParams
 
@@ -263,9 +271,13 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
             obs = np.array(state, dtype=np.float32) if not terminated else self._terminal_observation(state)
         else:
             obs = self._observation(terminated)
+        info = self._info(terms, cost)
+        if terminated and not self._warned_divergence and not math.isfinite(info["energy"]):
+            self._warned_divergence = True
+            warn_diverged()
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, False, self._info(terms, cost)
+        return obs, reward, terminated, False, info
 
     # The disturbed machine ------------------------------------------------------------
     def _disturbed_step(self, a: float):
@@ -300,10 +312,6 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _diverged(self, command, force):
         """The step of a state that overflowed float arithmetic, computed as numpy (and the batch) compute it."""
-        if not self._warned_divergence:
-            self._warned_divergence = True
-            gym.logger.warn("the simulation diverged (a non-finite state): the episode ends; "
-                            "a smaller dt or more substeps may help")
         saved = self._state
         self._state = tuple(np.float64(v) for v in saved)
         with np.errstate(all="ignore"):
@@ -342,11 +350,18 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
             "cost_torque": torque_cost,
             "cost": cost,
             "torque": self._torque,
-            "energy": physics.mechanical_energy(self._state, self._segway),
+            "energy": self._energy(),
         }
         if self._reports_push:
             info["push_force"] = self._force
         return info
+
+    def _energy(self) -> float:
+        try:
+            return physics.mechanical_energy(self._state, self._segway)
+        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: NaN, as numpy gives
+            with np.errstate(all="ignore"):
+                return float(physics.mechanical_energy(self._state, self._segway, np.cos))
 
     def render(self):
         if self.render_mode is None:

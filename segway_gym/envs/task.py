@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger, spaces
 
 from segway_gym.envs.reward import RewardWeights
 from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
@@ -51,6 +51,12 @@ def in_bounds(value, bound):
     if value != value:
         return 0.0
     return -bound if value < -bound else (bound if value > bound else value)
+
+
+def warn_diverged() -> None:
+    """Both envs' one warning (once per env) for a state that overflowed: the episode ends there."""
+    logger.warn("the simulation diverged (a non-finite state): the episode ends; a smaller dt or more substeps, "
+                "or a less extreme machine, may help")
 
 
 def check_render_mode(render_mode, render_modes) -> None:

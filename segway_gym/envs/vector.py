@@ -6,7 +6,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import logger
 from gymnasium.error import DependencyNotInstalled, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -20,6 +19,7 @@ from segway_gym.envs.task import (
     SegwayTask,
     check_render_mode,
     is_terminal,
+    warn_diverged,
 )
 from segway_gym.sim import disturbances, physics
 from segway_gym.sim.params import PARAM_FIELDS, ParamsTuple
@@ -199,7 +199,9 @@ class SegwayVectorEnv(VectorEnv):
         any_resetting = bool(resetting.any())
         if task.actuator.torque_noise > 0:
             self._draw_normals(self._torque_noise, ~resetting if any_resetting else None)
-        self._advance(a)
+        # A diverging state overflows quietly, as in numba; the divergence warning says it once.
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._advance(a)
         self._steps += 1
         if task.pushes.enabled:
             ended = self._steps == self._push[1]
@@ -213,7 +215,8 @@ class SegwayVectorEnv(VectorEnv):
             self._begin_episodes(resetting, None)
             a[resetting] = 0.0
             self._force[resetting] = 0.0
-        obs, reward, terminated, info = self._observe(a, resetting if any_resetting else None)
+        with np.errstate(over="ignore", invalid="ignore"):
+            obs, reward, terminated, info = self._observe(a, resetting if any_resetting else None)
         truncated = self._steps >= self.max_episode_steps
         if any_resetting:
             reward[resetting] = 0.0
@@ -311,7 +314,7 @@ class SegwayVectorEnv(VectorEnv):
             state = tuple(self._state)
             terms = cost_terms(state, a, task.weights)
             cost = total_cost(terms)
-            reward = reward_from_cost(cost, task.weights, np.minimum)
+            reward = reward_from_cost(cost, task.weights, np.fmin)
             energy = physics.mechanical_energy(state, self._segway()[0], np.cos)
             terminated = is_terminal(state[0], state[1], task.tilt_limit, task.track_limit)
             reading = state
@@ -324,11 +327,10 @@ class SegwayVectorEnv(VectorEnv):
                                                             OBSERVATION_BOUND), nan=0.0)
             obs[:, :4] = reading
             obs[:, 4:] = self._history[:task.observe_actions].T
-        # The energy is finite exactly when every state is (its sum, unless that overflows: also divergence).
+        # The energy is finite exactly when the state is (its sum, unless that overflows: divergence too).
         if not self._warned_divergence and not np.isfinite(energy.sum()):
             self._warned_divergence = True
-            logger.warn("the simulation diverged (a non-finite state) in some envs: their episodes end; "
-                        "a smaller dt or more substeps may help")
+            warn_diverged()
         info = {term: values.copy() for term, values in zip(COST_TERMS, terms[:5], strict=True)}
         info["cost"] = cost.copy()
         info["torque"] = self._torque.copy()
