@@ -31,7 +31,7 @@ def main() -> None:
     parser.add_argument("policies", nargs="+", metavar="POLICY")
     args = parser.parse_args()
     # As in evaluate.py: models on the task they were trained on, LQR designed for that same task.
-    _, resolved, _ = resolve_policies(["lqr", *(p for p in args.policies if p != "lqr")], {}, None, seed=0)
+    _, _, resolved, _ = resolve_policies(["lqr", *(p for p in args.policies if p != "lqr")], {}, None, seed=0)
     print(f"{'policy':>40}  {'a(0)':>8}  " + "  ".join(f"K_{n:<7}" for n in STATE_NAMES))
     for name, policy in resolved.items():
         rest, gain = linearise(policy)

@@ -89,3 +89,59 @@ def test_random_policy_is_reproducible():
     a = controllers.RandomPolicy(3)(np.zeros((5, 4)))
     b = controllers.RandomPolicy(3)(np.zeros((5, 4)))
     np.testing.assert_array_equal(a, b)
+
+
+def test_delay_aware_lqr_is_plain_lqr_without_a_delay_or_lag():
+    task = SegwayTask()
+    np.testing.assert_allclose(controllers.lqr_delay(task).gain, controllers.lqr_design(task).gain, rtol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs", [{"action_delay": 3}, {"motor_time_constant": 0.05},
+                                    {"action_delay": 2, "motor_time_constant": 0.1}])
+def test_delayed_model_matches_the_nonlinear_env_near_upright(kwargs):
+    """The augmented linear model predicts the env's next state from the state, the lag and the actions in flight."""
+    from segway_gym import SegwayEnv
+
+    task = SegwayTask.from_kwargs(**kwargs)
+    design = controllers.lqr_design(task)
+    ad, bd = controllers.delayed_model(design, task.actuator.motor_time_constant, task.actuator.action_delay, task.dt)
+    env = SegwayEnv(**kwargs)
+    env.reset(options={"state": [0.001, 0.0005, 0.0, 0.0]})
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.005, 0.005, 12).astype(np.float32).astype(np.float64)  # what the env receives
+    lagged = task.actuator.motor_time_constant > 0
+    z = np.zeros(len(ad))
+    z[:4] = env.state
+    for a in actions:
+        env.step(np.array([a], dtype=np.float32))
+        z = ad @ z + bd[:, 0] * a
+        np.testing.assert_allclose(env.state, z[:4], rtol=1e-4, atol=1e-8)  # linearisation error only
+        if lagged:
+            assert env.unwrapped._torque / 200 == pytest.approx(z[4], abs=1e-12)
+
+
+def test_delay_aware_lqr_balances_where_plain_lqr_falls():
+    kwargs = {"action_delay": 3, "motor_time_constant": 0.05}
+    starts = evaluation.start_states(kwargs, 50, 0)
+    task = SegwayTask.from_kwargs(**kwargs)
+    delayed = controllers.lqr_delay(task)
+    assert np.all(np.abs(delayed.closed_loop_eigenvalues) < 1)
+    assert evaluation.rollout(delayed, kwargs, starts).success.all()
+    assert not evaluation.rollout(controllers.lqr(task), kwargs, starts).success.any()
+
+
+def test_delay_aware_lqr_keeps_one_memory_per_env_and_resets():
+    policy = controllers.lqr_delay(SegwayTask.from_kwargs(action_delay=2))
+    policy.reset(3)
+    obs = np.array([[0.0, 0.1, 0.0, 0.0], [0.0, -0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    first = policy(obs)
+    np.testing.assert_array_equal(policy._in_flight[:, 0], first[:, 0])
+    assert first[2, 0] == 0.0 and first[0, 0] == -first[1, 0]
+    policy.reset(3)
+    np.testing.assert_array_equal(policy(obs), first)  # the same again after a reset
+    assert policy(obs[0]).shape == (1,)  # one observation: a memory of one
+
+
+def test_controllers_read_the_state_part_of_a_longer_observation():
+    obs = np.array([[0.1, 0.05, 0.0, -0.1, 0.7, -0.2]])
+    np.testing.assert_array_equal(controllers.lqr()(obs), controllers.lqr()(obs[:, :4]))

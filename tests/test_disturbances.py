@@ -197,9 +197,9 @@ def test_a_batch_of_one_is_the_single_env_with_every_model_on(backend):
         if terminated:
             episodes += 1
             obs, info = single.reset()
-            batch_obs, batch_info = batch.step(action[None])[::4]  # NEXT_STEP: the batch resets now
+            batch_obs = batch.step(action[None])[0]  # NEXT_STEP: the batch resets now
             np.testing.assert_array_equal(obs, batch_obs[0])
-            assert info["params"] == {k: v[0] for k, v in batch_info["params"].items()}
+            assert info["params"] == {k: v[0] for k, v in batch.machines.items()}
     assert episodes >= 3 and pushes > 10
 
 
@@ -216,9 +216,9 @@ def test_env_i_of_a_batch_is_a_single_env_given_the_same_draws(backend, monkeypa
     reschedules = {}  # step -> (envs whose push ended, their next pushes)
     draw, schedule, step = batch._draw_normals, type(batch.task.pushes).schedule, [0]
 
-    def recording_draw(out, where=None):
-        draw(out, where)
-        noise["torque" if out.ndim == 1 else "obs"].append(out.copy())
+    def recording_draw(out, columns, where=None):
+        draw(out, columns, where)
+        noise["torque" if out is batch._torque_noise else "obs"].append(out[:, columns].copy())
 
     def recording_schedule(model, rng, now, dt):
         result = schedule(model, rng, now, dt)
@@ -249,7 +249,7 @@ def test_env_i_of_a_batch_is_a_single_env_given_the_same_draws(backend, monkeypa
         inner._tilt_bias, inner._push = bias[i], tuple(a[i].item() for a in push)
         class Replay:  # env i's draws, in the order the single env asks for them
             def __init__(self, i):
-                self.torque = iter(draws[i] for draws in noise["torque"])
+                self.torque = iter(draws[i, 0] for draws in noise["torque"])
                 self.obs = iter(draws[i] for draws in noise["obs"])
 
             def standard_normal(self, size=None):

@@ -103,3 +103,48 @@ def test_cost_terms_add_up_to_the_mean_cost():
     metrics = evaluation.summarize(evaluation.rollout(baselines.baseline("lqr", {}), {}, starts, max_steps=200))
     assert all(metrics[term] >= 0 for term in COST_TERMS)
     assert sum(metrics[term] for term in COST_TERMS) == pytest.approx(metrics["mean_cost"], rel=1e-9)
+
+
+def test_robust_suite_end_to_end(tmp_path):
+    out = tmp_path / "robust"
+    result = run_evaluate("lqr", "lqr_delay", "--suite", "robust", "--episodes", "4", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    for name in ("robust.json", "robust.csv", "robust.md", "robust.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    data = json.loads((out / "robust.json").read_text())
+    labels = [c["label"] for c in data["conditions"]]
+    assert labels[0] == "nominal" and labels[-1] == "robust default"
+    disturbances = {c["disturbance"] for c in data["conditions"]} - {"nominal", "robust default"}
+    assert disturbances == {"body mass", "body length", "sensor noise", "tilt bias", "motor lag", "delay", "push"}
+    for disturbance in disturbances:
+        assert sum(c["disturbance"] == disturbance for c in data["conditions"]) >= 3
+    for label in labels:
+        assert set(data["results"][label]) == {"lqr", "lqr_delay"}
+    # Designed for the nominal machine, LQR falls behind the long delay; the delay-aware LQR does not.
+    assert data["results"]["delay 8 steps"]["lqr"]["success_rate"] == 0.0
+    assert data["results"]["delay 8 steps"]["lqr_delay"]["success_rate"] == 1.0
+
+
+def test_suite_baselines_are_designed_for_the_nominal_machine():
+    from segway_gym.control import suite
+
+    heavy = suite.Condition("body mass", 300.0, "kg", {"params": {"body_mass": 300.0}})
+    result = suite.run_suite({"lqr": "lqr"}, episodes=3, conditions=[heavy])
+    nominal_gain_cost = result["results"]["body mass 300 kg"]["lqr"]["mean_cost"]
+    heavy_lqr = baselines.baseline("lqr", {"params": {"body_mass": 300.0}})
+    starts = evaluation.start_states({}, 3, 0)
+    matched_cost = evaluation.summarize(evaluation.rollout(heavy_lqr, heavy.env_kwargs, starts))["mean_cost"]
+    assert nominal_gain_cost != pytest.approx(matched_cost, rel=1e-6)
+
+
+def test_env_id_selects_the_task(tmp_path):
+    result = run_evaluate("lqr", "--env", "SegwayRobust-v0", "--episodes", "5", "--out", str(tmp_path), "--no-plots")
+    assert result.returncode == 0, result.stderr
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["env_id"] == "SegwayRobust-v0" and data["env_kwargs"]["action_delay"] == 1
+    again = run_evaluate("lqr", "--env", "SegwayRobust-v0", "--episodes", "5", "--out", str(tmp_path / "b"),
+                         "--no-plots")
+    assert again.returncode == 0, again.stderr
+    assert json.loads((tmp_path / "b" / "results.json").read_text()) == data  # seeded machines and noise
+    bad = run_evaluate("lqr", "--env", "CartPole-v1")
+    assert bad.returncode != 0 and "unknown env id" in bad.stderr and "Traceback" not in bad.stderr

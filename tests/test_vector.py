@@ -204,3 +204,27 @@ def test_tiny_soak_keeps_rss_flat():
     spec.loader.exec_module(soak)
     readings = soak.soak(env_steps=400 * 256, num_envs=256, samples=8)
     assert max(readings[2:]) - readings[2] < 2.0  # MiB, after warm-up allocations
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("kwargs", [{}, {"render_mode": "rgb_array"}, {"param_ranges": {"body_mass": [80, 120]},
+                                                                        "push_rate": 2.0, "obs_noise": 0.01}])
+def test_the_batch_pickles_and_deep_copies_in_every_state(backend, kwargs):
+    import copy
+    import pickle
+
+    env = SegwayVectorEnv(4, max_episode_steps=30, backend=backend, **kwargs)
+    copy.deepcopy(env)  # before any reset
+    env.reset(seed=2)
+    for _ in range(5):
+        env.step(np.full((4, 1), 0.3))
+    if env.render_mode:
+        env.render()
+    actions = np.random.default_rng(0).uniform(-1, 1, (60, 4, 1))
+    for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        twin = pickle.loads(pickle.dumps(env))  # the original goes on from the same point each time
+        for action in actions:
+            for a, b in zip(twin.step(action)[:4], clone.step(action)[:4], strict=True):
+                np.testing.assert_array_equal(a, b)
+        if env.render_mode:
+            np.testing.assert_array_equal(twin.render(), clone.render())

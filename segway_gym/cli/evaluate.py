@@ -1,16 +1,25 @@
-"""Benchmark policies on Segway-v0 against LQR, on the same fixed-seed starts.
+"""Benchmark policies on the Segway envs against LQR, on the same fixed-seed starts.
 
     python evaluate.py lqr pid zero random --episodes 100 --seed 0 --out results/
     python evaluate.py runs/ppo/best_model.zip lqr --out results/
+    python evaluate.py lqr lqr_delay pid --env SegwayRobust-v0
+    python evaluate.py lqr lqr_delay pid --suite robust --out results/robust/
 
-A POLICY is ``lqr``, ``pid``, ``zero``, ``random`` or the path of an SB3 model
-``.zip`` written by train.py (its algorithm comes from the run folder's
-config.yml or --algo; its VecNormalize statistics are applied when the folder
-has them). SB3 .zip files are pickles: loading an untrusted one can run code.
+A POLICY is ``lqr``, ``lqr_delay``, ``pid``, ``zero``, ``random`` or the path
+of an SB3 model ``.zip`` written by train.py (its algorithm comes from the run
+folder's config.yml or --algo; its VecNormalize statistics are applied when
+the folder has them). SB3 .zip files are pickles: loading an untrusted one can
+run code.
 
-With --out DIR it writes results.json, results.csv, results.md and the plots
-trajectories.png, returns.png and region_of_attraction.png (and with --video,
-one GIF per policy).
+--env picks the registered env (default: the models' own run, else Segway-v0);
+--env-kwargs go on top of its arguments. With --out DIR it writes results.json,
+results.csv, results.md and the plots trajectories.png, returns.png and
+region_of_attraction.png (and with --video, one GIF per policy).
+
+--suite robust runs every policy over the robustness grid of
+segway_gym.control.suite instead (the nominal machine, each disturbance alone at
+four levels, SegwayRobust-v0's default) and writes robust.json, robust.csv,
+robust.md and robust.png to --out.
 """
 
 from __future__ import annotations
@@ -27,7 +36,6 @@ import numpy as np
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
 
-ENV_ID = "Segway-v0"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,8 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--episodes", type=int, default=100, help="paired episodes per policy (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the start states (default 0)")
     parser.add_argument("--out", type=Path, help="folder for results.{json,csv,md} and the plots")
+    parser.add_argument("--env", help="registered env id (default: the models' run's, else Segway-v0)")
     parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE",
-                        help="Segway-v0 keyword arguments, e.g. tilt_weight:5 dt:0.02")
+                        help="env keyword arguments on top of the env id's, e.g. tilt_weight:5 dt:0.02")
+    parser.add_argument("--suite", choices=("robust",), help="run the robustness grid instead (see above)")
     parser.add_argument("--algo", help="algorithm of the .zip models when no config.yml says it")
     parser.add_argument("--roa-grid", type=int, default=41, help="grid points per axis of the region of attraction")
     parser.add_argument("--roa-max-rate", type=float, default=2.5, help="rad/s: the grid spans ±this tilt rate")
@@ -54,22 +64,25 @@ def policy_name(spec: str, taken: set[str]) -> str:
     return name
 
 
-def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed: int):
-    """(env_kwargs, {name: policy}) for the command line's POLICY arguments."""
+def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed: int, env_id: str | None = None):
+    """(env_id, env_kwargs, {name: policy}, model names) for the command line's POLICY arguments."""
     from segway_gym.control import baselines
+    from segway_gym.envs import registration
     from segway_gym.rl import models
 
-    env_kwargs = dict(cli_kwargs)
     model_specs = [s for s in specs if s.endswith(".zip") or os.sep in s]
     for spec in specs:
         if spec not in baselines.BASELINES and spec not in model_specs:
             raise baselines.unknown_policy(spec)
     for spec in model_specs:
         models.check_model_file(spec)
+    saved = {}
     if model_specs:
-        # Models are scored on the task they were trained on, unless the command line overrides it.
-        _, saved = models.model_settings(Path(model_specs[0]), algo)
-        env_kwargs = {**saved, **cli_kwargs}
+        # Models are scored on the task they were trained on, unless the command line says otherwise.
+        _, run_env_id, saved = models.model_settings(Path(model_specs[0]), algo)
+        env_id = env_id or run_env_id
+    env_id = env_id or "Segway-v0"
+    env_kwargs = registration.env_kwargs(env_id, {**saved, **cli_kwargs})
     from segway_gym.envs.task import SegwayTask
 
     SegwayTask.from_kwargs(**env_kwargs)  # validate once, before anything runs
@@ -81,7 +94,7 @@ def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed:
             model_names.add(name)
         else:
             resolved[name] = baselines.baseline(spec, env_kwargs, seed)
-    return env_kwargs, resolved, model_names
+    return env_id, env_kwargs, resolved, model_names
 
 
 def evaluate(args) -> dict:
@@ -91,8 +104,10 @@ def evaluate(args) -> dict:
     from segway_gym.envs.task import MAX_EPISODE_STEPS
     from segway_gym.rl.training import parse_overrides
 
-    env_kwargs, resolved, model_names = resolve_policies(args.policies, parse_overrides(args.env_kwargs),
-                                                         args.algo, args.seed)
+    env_id, env_kwargs, resolved, model_names = resolve_policies(
+        args.policies, parse_overrides(args.env_kwargs), args.algo, args.seed, args.env)
+    if args.suite:
+        return run_robust_suite(args, env_kwargs, resolved)
     starts = evaluation.start_states(env_kwargs, args.episodes, args.seed)
     to_run = dict(resolved)
     if model_names and "lqr" not in to_run:
@@ -102,14 +117,14 @@ def evaluate(args) -> dict:
               disable=None) as bar:
         for name, policy in to_run.items():
             bar.set_postfix_str(name)
-            rollouts[name] = evaluation.rollout(policy, env_kwargs, starts, progress=bar.update)
+            rollouts[name] = evaluation.rollout(policy, env_kwargs, starts, progress=bar.update, seed=args.seed)
             bar.n = (list(to_run).index(name) + 1) * MAX_EPISODE_STEPS
             bar.refresh()
     metrics = {name: evaluation.summarize(r) for name, r in rollouts.items()}
     for name in model_names:
         metrics[name] = evaluation.add_lqr_ratios(metrics[name], metrics["lqr"])
     results = {
-        "env_id": ENV_ID,
+        "env_id": env_id,
         "env_kwargs": env_kwargs,
         "episodes": args.episodes,
         "seed": args.seed,
@@ -124,6 +139,48 @@ def evaluate(args) -> dict:
             write_videos(resolved, env_kwargs, starts[0], args.out)
         print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir() if p.is_file()))} to {args.out}/")
     return results
+
+
+def run_robust_suite(args, env_kwargs: dict, resolved: dict) -> dict:
+    """--suite robust: the grid over the task's settings (not its disturbances), tables and plot to --out."""
+    from tqdm import tqdm
+
+    from segway_gym.control import suite
+    from segway_gym.sim.disturbances import MODELS
+
+    disturbance_keys = {name for model in MODELS for name in model.__dataclass_fields__} | {"observe_actions"}
+    base = {k: v for k, v in env_kwargs.items() if k not in disturbance_keys}
+    policies = {name: (spec if spec in _baseline_names() else resolved[name])
+                for name, spec in zip(resolved, args.policies, strict=True)}
+    conditions = suite.robust_conditions()
+    with tqdm(total=len(conditions) * len(policies), desc="suite", leave=False, disable=None) as bar:
+        result = suite.run_suite(policies, args.episodes, args.seed, base, conditions,
+                                 progress=lambda text: (bar.set_postfix_str(text), bar.update()))
+    markdown = suite.table(result)
+    print(markdown)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "robust.json").write_text(json.dumps(result, indent=2))
+        (args.out / "robust.md").write_text(f"# Robustness suite: {args.episodes} episodes per condition, "
+                                            f"seed {args.seed}\n\n{markdown}\n")
+        with open(args.out / "robust.csv", "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["condition", "policy", "success_rate", "mean_return", "mean_cost"])
+            for label, row in result["results"].items():
+                for name, m in row.items():
+                    writer.writerow([label, name, m["success_rate"], m["mean_return"], m["mean_cost"]])
+        if not args.no_plots:
+            from segway_gym.control import plotting
+
+            plotting.robust_suite(result, args.out / "robust.png")
+        print(f"wrote robust.json, robust.csv, robust.md{', robust.png' * (not args.no_plots)} to {args.out}/")
+    return result
+
+
+def _baseline_names():
+    from segway_gym.control.baselines import BASELINES
+
+    return BASELINES
 
 
 COLUMNS = [
@@ -191,7 +248,7 @@ def write_plots(resolved, rollouts, env_kwargs, args) -> None:
     tilt_limit = SegwayTask.from_kwargs(**env_kwargs).tilt_limit
     tilts = np.linspace(-tilt_limit, tilt_limit, args.roa_grid)
     rates = np.linspace(-args.roa_max_rate, args.roa_max_rate, args.roa_grid)
-    maps = {name: evaluation.region_of_attraction(policy, env_kwargs, tilts, rates)
+    maps = {name: evaluation.region_of_attraction(policy, env_kwargs, tilts, rates, seed=args.seed)
             for name, policy in resolved.items()}
     plotting.regions_of_attraction(maps, tilts, rates, args.out / "region_of_attraction.png")
 
@@ -201,12 +258,18 @@ def write_videos(resolved, env_kwargs, start, out: Path, every: int = 4) -> None
     import gymnasium as gym
     import imageio.v2 as imageio
 
+    from segway_gym import SegwayEnv
+    from segway_gym.envs.task import MAX_EPISODE_STEPS
+
     for name, policy in resolved.items():
-        env = gym.make(ENV_ID, render_mode="rgb_array", **env_kwargs)
-        obs, _ = env.reset(options={"state": start})
+        env = gym.wrappers.TimeLimit(SegwayEnv(render_mode="rgb_array", **env_kwargs), MAX_EPISODE_STEPS)
+        obs, _ = env.reset(seed=0, options={"state": start})
+        if hasattr(policy, "reset"):
+            policy.reset(1)
+        columns = getattr(policy, "observation_size", len(obs))
         frames = [env.render()]
         for step in range(1, env.spec.max_episode_steps + 1):
-            obs, _, terminated, truncated, _ = env.step(policy(obs[None])[0])
+            obs, _, terminated, truncated, _ = env.step(policy(obs[None, :columns])[0])
             if step % every == 0 or terminated or truncated:
                 frames.append(env.render())
             if terminated or truncated:

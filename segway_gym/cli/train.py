@@ -105,6 +105,15 @@ def resolve_config(args) -> dict:
     }
 
 
+def task_kwargs(config: dict) -> dict:
+    """The evaluation task of a run: its env id's registered arguments with the run's --env-kwargs on top."""
+    from segway_gym.envs import registration
+
+    if config["env_id"] in registration.ENV_IDS:
+        return registration.env_kwargs(config["env_id"], config["env_kwargs"])
+    return dict(config["env_kwargs"])
+
+
 def prepare_run_dir(path: Path | None, algo: str) -> Path:
     path = path or Path("runs") / f"{algo}_{datetime.now():%Y%m%d_%H%M%S}"
     if (path / runs.CONFIG).exists():  # never mix two runs' logs and models in one folder
@@ -126,7 +135,7 @@ def build(config: dict, run_dir: Path, resume_from: Path | None):
 
     hp = config["hyperparams"]
     # Training-only env settings (a wider start distribution, say) on top of the task's; evaluation keeps the task's.
-    train_env_kwargs = {**config["env_kwargs"], **(hp.get("train_env_kwargs") or {})}
+    train_env_kwargs = {**task_kwargs(config), **(hp.get("train_env_kwargs") or {})}
     venv = make_vec_env(config["env_id"], train_env_kwargs, hp["n_envs"], config["seed"], config["vec_env"], run_dir)
     cls = algorithm_class(config["algo"])
     kwargs = algorithm_kwargs(hp, config["algo"])
@@ -174,7 +183,7 @@ def train(args) -> int:
     remaining = max(0, hp["n_timesteps"] - done_steps)
     started = time.time()
     with StopOnSignal() as stopper:
-        callback = make_callback(run_dir, config["env_kwargs"], hp["eval_freq"], hp["eval_episodes"],
+        callback = make_callback(run_dir, task_kwargs(config), hp["eval_freq"], hp["eval_episodes"],
                                  eval_seed=10_000 + config["seed"], checkpoint_freq=hp["checkpoint_freq"],
                                  stopper=stopper)
         print(f"training {config['algo'].upper()} on {config['env_id']} for {remaining} steps "

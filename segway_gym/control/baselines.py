@@ -1,6 +1,8 @@
 """The classical baseline policies by the names evaluate.py's command line gives them.
 
-* ``lqr``: :func:`segway_gym.control.controllers.lqr`, designed for the task;
+* ``lqr``: :func:`segway_gym.control.controllers.lqr`, designed for the task's nominal machine;
+* ``lqr_delay``: LQR through the task's known motor lag and delay
+  (:class:`~segway_gym.control.controllers.DelayCompensatedLQR`);
 * ``pid``: the PD controller (a PID without integral action);
 * ``zero``: no torque; ``random``: uniform random actions.
 """
@@ -11,7 +13,7 @@ from segway_gym.control import controllers
 from segway_gym.control.evaluation import Policy
 from segway_gym.envs.task import SegwayTask
 
-BASELINES = ("lqr", "pid", "zero", "random")
+BASELINES = ("lqr", "lqr_delay", "pid", "zero", "random")
 
 
 class PolicyError(Exception):
@@ -27,6 +29,8 @@ def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
     task = SegwayTask.from_kwargs(**env_kwargs)
     if name == "lqr":
         return controllers.lqr(task)
+    if name == "lqr_delay":
+        return controllers.lqr_delay(task)
     if name == "pid":
         return controllers.pd(task)
     if name == "zero":

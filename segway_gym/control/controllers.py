@@ -1,12 +1,16 @@
-"""Baseline controllers: LQR, PD, zero and random.
+"""Baseline controllers: LQR, LQR through a known motor lag and delay, PD, zero and random.
 
-Every controller is a callable from observation(s) to action(s): a (4,)
-observation gives a (1,) action, an (N, 4) batch gives (N, 1). Actions are the
-env's normalised torque a = u / max_torque, saturated to [-1, 1].
+Every controller is a callable from observation(s) to action(s): a (4 + k,)
+observation gives a (1,) action, an (N, 4 + k) batch gives (N, 1); the
+controllers read the state part, the first four columns. Actions are the env's
+normalised torque a = u / max_torque, saturated to [-1, 1]. A controller with
+memory (:class:`DelayCompensatedLQR`) also has ``reset(num_envs)``, which the
+evaluation calls at the start of every batch of episodes.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,10 +21,11 @@ from segway_gym.sim import physics
 
 
 def _as_batch(observation) -> tuple[np.ndarray, bool]:
+    """The (N, 4) state part of one observation or a batch, and whether it was one."""
     obs = np.asarray(observation, dtype=np.float64)
-    if obs.shape[-1:] != (4,) or obs.ndim not in (1, 2):
-        raise ValueError(f"observation must have shape (4,) or (N, 4), got {obs.shape}")
-    return np.atleast_2d(obs), obs.ndim == 1
+    if obs.ndim not in (1, 2) or obs.shape[-1] < 4:
+        raise ValueError(f"observation must have shape (4 + k,) or (N, 4 + k), got {obs.shape}")
+    return np.atleast_2d(obs)[:, :4], obs.ndim == 1
 
 
 def _shape_action(action: np.ndarray, single: bool) -> np.ndarray:
@@ -87,6 +92,88 @@ def lqr_design(task: SegwayTask | None = None) -> LQRDesign:
 def lqr(task: SegwayTask | None = None) -> LinearStateFeedback:
     """The LQR policy for ``task`` (default task if None), saturated at the motor limit."""
     return LinearStateFeedback(lqr_design(task).gain)
+
+
+def delayed_model(design: LQRDesign, time_constant: float, delay: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(Ad, Bd)`` of the linear model with the motor in it, per step, in action units.
+
+    State: the 4 mechanical states, then the applied torque u (if ``time_constant`` > 0;
+    du/dt = (c - u)/time_constant), then the ``delay`` actions still in flight,
+    a_{t-1} ... a_{t-delay}. Input: this step's action a_t. The command c_t is
+    a_{t-delay}, held over the step, so the lag's discretisation is exact (ZOH).
+    """
+    if time_constant > 0:
+        a = np.zeros((5, 5))
+        a[:4, :4], a[:4, 4], a[4, 4] = design.a, design.b[:, 0], -1.0 / time_constant
+        b = np.zeros((5, 1))
+        b[4, 0] = 1.0 / time_constant
+        ad_motor, bd_motor = discretize(a, b, dt)
+    else:
+        ad_motor, bd_motor = design.ad, design.bd
+    n = len(ad_motor)
+    size = n + delay
+    ad, bd = np.zeros((size, size)), np.zeros((size, 1))
+    ad[:n, :n] = ad_motor
+    if delay:
+        ad[:n, size - 1:] = bd_motor  # c_t = a_{t-delay}, the oldest action in flight
+        bd[n, 0] = 1.0  # a_t enters the shift register...
+        for j in range(1, delay):
+            ad[n + j, n + j - 1] = 1.0  # ...and moves one place each step
+    else:
+        bd[:n] = bd_motor
+    return ad, bd
+
+
+class DelayCompensatedLQR:
+    """LQR for a motor with a known first-order lag and a known delay of whole steps.
+
+    The design is the discrete LQR of :func:`delayed_model` with the reward's own
+    cost (Q on the mechanical state, R on the action), so it is optimal for the
+    linearised machine with that motor, as plain LQR is for an instant one. The
+    controller knows what it commanded, so it keeps, per env, the actions still
+    in flight and the motor's torque (the lag run on the commands it applied),
+    and feeds them back with the observed state: no observer is needed for
+    them. Torque noise and sensor noise are not modelled. Stateful: ``reset``
+    clears its memory (a call with a new batch size resets it too).
+    """
+
+    def __init__(self, task: SegwayTask):
+        design = lqr_design(task)
+        actuator = task.actuator
+        self.delay = actuator.action_delay
+        self.lag_decay = math.exp(-task.dt / actuator.motor_time_constant) if actuator.motor_time_constant > 0 else None
+        ad, bd = delayed_model(design, actuator.motor_time_constant, self.delay, task.dt)
+        q = np.zeros((len(ad), len(ad)))
+        q[:4, :4] = design.q
+        p = scipy.linalg.solve_discrete_are(ad, bd, q, design.r)
+        self.gain = np.linalg.solve(design.r + bd.T @ p @ bd, bd.T @ p @ ad).reshape(-1)
+        self.closed_loop_eigenvalues = np.linalg.eigvals(ad - bd @ self.gain.reshape(1, -1))
+        self.reset(1)
+
+    def reset(self, num_envs: int = 1) -> None:
+        self._in_flight = np.zeros((num_envs, self.delay))  # a_{t-1} ... a_{t-delay}
+        self._torque = np.zeros(num_envs)  # the motor's applied torque, in action units
+
+    def __call__(self, observation) -> np.ndarray:
+        obs, single = _as_batch(observation)
+        if len(obs) != len(self._torque):
+            self.reset(len(obs))
+        parts = [obs]
+        if self.lag_decay is not None:
+            parts.append(self._torque[:, None])
+        parts.append(self._in_flight)
+        action = np.clip(-(np.concatenate(parts, axis=1) @ self.gain), -1.0, 1.0)
+        command = self._in_flight[:, -1].copy() if self.delay else action  # what the motor gets this step
+        if self.lag_decay is not None:
+            self._torque = command + (self._torque - command) * self.lag_decay
+        if self.delay:
+            self._in_flight = np.concatenate([action[:, None], self._in_flight[:, :-1]], axis=1)
+        return _shape_action(action, single)
+
+
+def lqr_delay(task: SegwayTask | None = None) -> DelayCompensatedLQR:
+    """:class:`DelayCompensatedLQR` for ``task``'s nominal machine and its actuator's lag and delay."""
+    return DelayCompensatedLQR(SegwayTask() if task is None else task)
 
 
 def pd(task: SegwayTask | None = None, tilt_gain: float = 3.0, tilt_rate_gain: float = 0.5,

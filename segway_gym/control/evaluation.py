@@ -1,9 +1,13 @@
-"""Paired, batched evaluation of policies on Segway-v0, and the metrics evaluate.py reports.
+"""Paired, batched evaluation of policies on the Segway envs, and the metrics evaluate.py reports.
 
-A policy here is any callable from a (N, 4) float32 batch of observations to
-(N, 1) actions: the controllers of :mod:`segway_gym.control.controllers` or a wrapped
-SB3 model. All N episodes run at once in one :class:`SegwayVectorEnv`, from
-start states drawn from the seed, so every policy meets the same starts.
+A policy here is any callable from a (N, 4 + k) float32 batch of observations
+to (N, 1) actions: the controllers of :mod:`segway_gym.control.controllers` or
+a wrapped SB3 model. A policy with an ``observation_size`` sees only that many
+leading columns (a model trained without observed actions, say); one with a
+``reset(num_envs)`` is reset before each batch. All N episodes run at once in
+one :class:`SegwayVectorEnv`, from start states drawn from the seed and with
+the env's own draws (machines, biases, pushes, noise) seeded too, so every
+policy meets the same starts and the same machines.
 """
 
 from __future__ import annotations
@@ -55,21 +59,29 @@ def start_states(env_kwargs: dict, episodes: int, seed: int) -> np.ndarray:
 
 
 def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int = MAX_EPISODE_STEPS,
-            progress: Callable[[int], None] | None = None) -> Rollouts:
-    """Run one episode from each start, all in one batch, recording until each ends."""
+            progress: Callable[[int], None] | None = None, seed: int = 0) -> Rollouts:
+    """Run one episode from each start, all in one batch, recording the true state until each ends.
+
+    ``seed`` seeds the env's own draws: the same seed gives every policy the same machines, biases and
+    first pushes (later noise and pushes follow the same stream until an episode ends).
+    """
     episodes = len(starts)
     env = SegwayVectorEnv(num_envs=episodes, max_episode_steps=max_steps, **env_kwargs)
-    obs, _ = env.reset(options={"state": starts})
+    obs, _ = env.reset(seed=seed, options={"state": starts})
+    if hasattr(policy, "reset"):
+        policy.reset(episodes)
+    columns = getattr(policy, "observation_size", obs.shape[1])
     shape = (episodes, max_steps)
     records = {name: np.full(shape, np.nan) for name in ("x", "phi", "torque", "reward", "cost")}
     lengths = np.zeros(episodes, dtype=np.int64)
     term_sums = np.zeros((episodes, len(COST_TERMS)))
     running = np.ones(episodes, dtype=bool)
     for t in range(max_steps):
-        actions = np.asarray(policy(obs), dtype=np.float32).reshape(episodes, 1)
+        actions = np.asarray(policy(obs[:, :columns]), dtype=np.float32).reshape(episodes, 1)
         obs, reward, terminated, truncated, info = env.step(actions)
-        records["x"][running, t] = obs[running, 0]
-        records["phi"][running, t] = obs[running, 1]
+        state = env.state  # what the machine did, not what its sensors read
+        records["x"][running, t] = state[running, 0]
+        records["phi"][running, t] = state[running, 1]
         records["torque"][running, t] = info["torque"][running]
         records["reward"][running, t] = reward[running]
         records["cost"][running, t] = info["cost"][running]
@@ -133,7 +145,7 @@ def add_lqr_ratios(metrics: dict[str, float], lqr_metrics: dict[str, float]) -> 
 
 
 def region_of_attraction(policy: Policy, env_kwargs: dict, tilts: np.ndarray, tilt_rates: np.ndarray,
-                         max_steps: int = MAX_EPISODE_STEPS) -> np.ndarray:
+                         max_steps: int = MAX_EPISODE_STEPS, seed: int = 0) -> np.ndarray:
     """Success (bool, shape (len(tilt_rates), len(tilts))) from each (phi0, phi_dot0), x = x_dot = 0.
 
     The whole grid is one batched run.
@@ -141,4 +153,4 @@ def region_of_attraction(policy: Policy, env_kwargs: dict, tilts: np.ndarray, ti
     phi0, phi_dot0 = np.meshgrid(tilts, tilt_rates)
     starts = np.zeros((phi0.size, 4))
     starts[:, 1], starts[:, 3] = phi0.ravel(), phi_dot0.ravel()
-    return rollout(policy, env_kwargs, starts, max_steps).success.reshape(phi0.shape)
+    return rollout(policy, env_kwargs, starts, max_steps, seed=seed).success.reshape(phi0.shape)

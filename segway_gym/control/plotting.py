@@ -69,3 +69,44 @@ def regions_of_attraction(maps: dict[str, np.ndarray], tilts: np.ndarray, tilt_r
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def robust_suite(suite: dict, path: Path) -> None:
+    """Success against level, a panel per disturbance, a line per policy; the last panel: nominal and robust."""
+    conditions = suite["conditions"]
+    names = list(next(iter(suite["results"].values())))
+    disturbances = list(dict.fromkeys(c["disturbance"] for c in conditions
+                                      if c["disturbance"] not in ("nominal", "robust default")))
+    columns = 3
+    rows = int(np.ceil((len(disturbances) + 1) / columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(4.4 * columns, 3.3 * rows), squeeze=False)
+    for ax, disturbance in zip(axes.flat, disturbances, strict=False):
+        cells = [c for c in conditions if c["disturbance"] == disturbance]
+        levels = [c["level"] for c in cells]
+        for k, name in enumerate(names):  # styles differ, so that policies with equal success stay visible
+            ax.plot(levels, [suite["results"][c["label"]][name]["success_rate"] for c in cells],
+                    marker="osD^v<>"[k % 7], linestyle=("-", "--", ":", "-.")[k % 4], linewidth=2.5 - 0.4 * (k % 4),
+                    markersize=7 - k % 4, label=name)
+        ax.set_title(disturbance)
+        ax.set_xlabel(f"level ({cells[0]['unit']})")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    ax = axes.flat[len(disturbances)]
+    fixed = ["nominal", "robust default"]
+    width = 0.8 / len(names)
+    for k, name in enumerate(names):
+        ax.bar(np.arange(len(fixed)) + k * width, [suite["results"][label][name]["success_rate"] for label in fixed],
+               width, label=name)
+    ax.set_xticks(np.arange(len(fixed)) + 0.4 - width / 2, fixed)
+    ax.set_ylim(0, 1.05)
+    ax.set_title("nominal and SegwayRobust-v0's default")
+    for extra in axes.flat[len(disturbances) + 1:]:
+        extra.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success")
+    axes.flat[0].legend(loc="lower left", fontsize=8)
+    fig.suptitle(f"Robustness: success over {suite['episodes']} fixed-seed episodes per condition "
+                 "(baselines designed for the nominal machine)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -61,24 +61,15 @@ def _kernels(digest: str):
     """The compiled kernels, closed over ``digest`` (:data:`SOURCES_DIGEST`)."""
 
     @numba.njit(cache=True)
-    def standard_normals(rng, out):
-        """Fill the 1-D ``out`` with standard normal draws from ``rng``, in order (one thread: a generator
-        has one stream)."""
+    def standard_normals(rng, out, columns, where=None):
+        """Draw standard normals from ``rng`` into ``out`` (N, C): row by row (only the rows ``where`` is
+        True, if given), the given ``columns`` of each, in order; the rest of ``out`` keeps its values.
+        One thread: a generator has one stream."""
         digest  # noqa: B018  (a closure cell: part of the cache key)
         for i in range(out.shape[0]):
-            out[i] = rng.standard_normal()
-
-
-    @numba.njit(cache=True)
-    def standard_normals_where(rng, out, where):
-        """Draw standard normals from ``rng`` into the rows of the (N, ...) ``out`` where ``where`` is True,
-        in order; the other rows keep their values."""
-        digest  # noqa: B018
-        for i in range(out.shape[0]):
-            if where[i]:
-                for k in range(out.shape[1]):
+            if where is None or where[i]:
+                for k in columns:
                     out[i, k] = rng.standard_normal()
-
 
     @numba.njit(cache=True, parallel=True)
     def advance(state, action, segway, max_torque, dt, substeps, torque=None, machines=None, history=None,
@@ -138,7 +129,6 @@ def _kernels(digest: str):
             state[2, i] = moved[2]
             state[3, i] = moved[3]
 
-
     @numba.njit(cache=True, parallel=True)
     def observe(state, action, segway, weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
                 machines=None, history=None, tilt_bias=None, noise=None, obs_noise=(0.0, 0.0, 0.0, 0.0),
@@ -178,7 +168,7 @@ def _kernels(digest: str):
                 for j in range(observed_actions):
                     obs[i, 4 + j] = history[j, i]
 
-    return standard_normals, standard_normals_where, advance, observe
+    return standard_normals, advance, observe
 
 
-standard_normals, standard_normals_where, advance, observe = _kernels(SOURCES_DIGEST)
+standard_normals, advance, observe = _kernels(SOURCES_DIGEST)

@@ -50,3 +50,10 @@ def register_envs() -> None:
         register(id="Segway-v0", **entry)
     if "SegwayRobust-v0" not in registry:
         register(id="SegwayRobust-v0", kwargs=dict(ROBUST_DEFAULTS), **entry)
+
+
+def env_kwargs(env_id: str, overrides: dict | None = None) -> dict:
+    """The keyword arguments of a registered Segway env id, with ``overrides`` on top."""
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}: use one of {', '.join(ENV_IDS)}")
+    return {**registry[env_id].kwargs, **(overrides or {})}

@@ -188,6 +188,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._segway = physics.model(self._params)  # its coefficients of eq. 1.28
         self._max_torque = self._params.max_torque
         self._reports_push = task.pushes.enabled
+        self._noisy_components = task.sensor.noisy_components
 
         self._state: tuple[float, float, float, float] | None = None
         self._torque = 0.0  # the applied torque (N·m): the motor lag's state
@@ -329,7 +330,11 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         sensor = self.task.sensor
         reading = self._state
         if sensor.enabled:
-            noise = self.np_random.standard_normal(4) if sensor.noisy else (0.0, 0.0, 0.0, 0.0)
+            noise = [0.0, 0.0, 0.0, 0.0]
+            if sensor.noisy:  # only the components that have noise are drawn, as in the batch
+                draws = self.np_random.standard_normal(len(self._noisy_components))
+                for k, draw in zip(self._noisy_components, draws, strict=True):
+                    noise[k] = draw
             reading = disturbances.sense(reading, self._tilt_bias, noise, sensor.obs_noise,
                                          sensor.position_resolution)
         if terminated:

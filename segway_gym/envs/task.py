@@ -202,17 +202,29 @@ class SegwayTask:
     def sample_start(self, rng: np.random.Generator, size: int | None = None) -> np.ndarray:
         """Uniform start states in ±reset_noise, shape (4,) or (size, 4)."""
         shape = (4,) if size is None else (size, 4)
-        # Uniform in ±1, then scaled: numpy's uniform with array bounds is several times slower.
-        return rng.uniform(-1.0, 1.0, size=shape) * np.asarray(self.reset_noise)
+        return self._start_from_uniforms(rng.random(shape))
+
+    def _start_from_uniforms(self, uniforms: np.ndarray) -> np.ndarray:
+        # numpy's own uniform(-noise, noise), to the bit, without its slower path for array bounds.
+        noise = np.asarray(self.reset_noise)
+        return -noise + (2.0 * noise) * uniforms
 
     def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None) -> Episodes:
-        """The draws of ``count`` new episodes, in one fixed order that both envs share: the starts
-        (unless given), the machines, the tilt biases, the first pushes."""
+        """The draws of ``count`` new episodes, in one call and one fixed layout that both envs share: per
+        episode, the start (unless given), the machine, the tilt bias, the first push. On the perfect
+        machine this is :meth:`sample_start`'s stream exactly."""
+        models = (self.machine.draws, self.sensor.draws, self.pushes.draws if self.pushes.enabled else 0)
+        widths = ((4 if start is None else 0), *models)
+        if not any(widths):
+            return Episodes(start, None, None, None)
+        uniforms = rng.random((count, sum(widths)))
+        cut = np.cumsum((0, *widths))
         if start is None:
-            start = self.sample_start(rng, count)
-        machine = self.machine.sample(rng, count) if self.machine.enabled else None
-        bias = self.sensor.sample_bias(rng, count) if self.sensor.tilt_bias > 0 else None
-        push = self.pushes.schedule(rng, np.zeros(count, dtype=np.int64), self.dt) if self.pushes.enabled else None
+            start = self._start_from_uniforms(uniforms[:, :4])
+        machine = self.machine.from_uniforms(uniforms[:, cut[1]:cut[2]]) if models[0] else None
+        bias = self.sensor.bias_from_uniforms(uniforms[:, cut[2]]) if models[1] else None
+        push = (self.pushes.from_uniforms(np.zeros(count, dtype=np.int64), uniforms[:, cut[3]:], self.dt)
+                if models[2] else None)
         return Episodes(start, machine, bias, push)
 
     def machine_array(self, count: int) -> np.ndarray:

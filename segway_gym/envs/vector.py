@@ -66,8 +66,9 @@ class SegwayVectorEnv(VectorEnv):
     * Truncation: per env, after ``max_episode_steps`` steps (default 1000).
     * ``reset(options={"state": array of shape (num_envs, 4)})`` sets exact starts.
     * ``info``: the same keys as the single env, each an array over the envs.
-      With machine randomisation, ``info["params"]`` holds the machine of every
-      env that starts an episode in this call or step (``info["_params"]`` masks them).
+      With machine randomisation, a reset's ``info["params"]`` holds the machine
+      of every env it reset (``info["_params"]`` masks them); after an autoreset,
+      ``machines`` has the new ones.
     * Randomness: one generator for the batch (``reset(seed=...)``); every
       env's machine, biases, noise and pushes are drawn from it in a fixed order.
     * Actions of shape (num_envs, 1) or (num_envs,); clipped to [-1, 1]; a
@@ -118,7 +119,9 @@ class SegwayVectorEnv(VectorEnv):
         self._tilt_bias = np.zeros(n)
         self._push = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n))  # start, end, force
         self._force = np.zeros(n)  # this step's push on each env (N)
-        self._torque_noise = np.zeros(n)  # this step's standard normal draws
+        self._torque_noise = np.zeros((n, 1))  # this step's standard normal draws
+        self._one_column = np.zeros(1, dtype=np.int64)
+        self._noisy_components = np.array(task.sensor.noisy_components, dtype=np.int64)
         self._obs_noise = np.zeros((n, 4))
         self._terms = np.zeros((6, n))  # the numba kernel's cost terms and their sum
         self._steps = np.zeros(n, dtype=np.int64)
@@ -170,7 +173,7 @@ class SegwayVectorEnv(VectorEnv):
         if self._state is None:
             self._state = np.zeros((4, self.num_envs))
         self._begin_episodes(mask, start)
-        obs, _, _, info = self._observe(np.zeros(self.num_envs), mask, partial)
+        obs, _, _, info = self._observe(np.zeros(self.num_envs), only=partial, new_episodes=mask)
         return obs, info
 
     def _begin_episodes(self, mask: np.ndarray, start: np.ndarray | None) -> None:
@@ -198,7 +201,7 @@ class SegwayVectorEnv(VectorEnv):
         resetting = self._prev_done.copy()  # _begin_episodes clears _prev_done
         any_resetting = bool(resetting.any())
         if task.actuator.torque_noise > 0:
-            self._draw_normals(self._torque_noise, ~resetting if any_resetting else None)
+            self._draw_normals(self._torque_noise, self._one_column, ~resetting if any_resetting else None)
         # A diverging state overflows quietly, as in numba; the divergence warning says it once.
         with np.errstate(over="ignore", invalid="ignore"):
             self._advance(a)
@@ -216,7 +219,7 @@ class SegwayVectorEnv(VectorEnv):
             a[resetting] = 0.0
             self._force[resetting] = 0.0
         with np.errstate(over="ignore", invalid="ignore"):
-            obs, reward, terminated, info = self._observe(a, resetting if any_resetting else None)
+            obs, reward, terminated, info = self._observe(a)
         truncated = self._steps >= self.max_episode_steps
         if any_resetting:
             reward[resetting] = 0.0
@@ -225,18 +228,14 @@ class SegwayVectorEnv(VectorEnv):
         self._prev_done = terminated | truncated
         return obs, reward, terminated, truncated, info
 
-    def _draw_normals(self, out: np.ndarray, where: np.ndarray | None = None) -> None:
-        """Standard normal draws from the batch's generator into the rows of ``out`` (only those ``where``
-        is True, in env order; the others keep their values)."""
+    def _draw_normals(self, out: np.ndarray, columns: np.ndarray, where: np.ndarray | None = None) -> None:
+        """Standard normal draws from the batch's generator into ``out`` (N, C): env by env (only the envs
+        ``where`` is True), the given ``columns`` of each; the rest keeps its values."""
         if self.backend == "numba":
-            if where is None:
-                _kernels().standard_normals(self.np_random, out.reshape(-1))
-            else:
-                _kernels().standard_normals_where(self.np_random, out.reshape(len(out), -1), where)
-        elif where is None:
-            self.np_random.standard_normal(out=out)
-        else:
-            out[where] = self.np_random.standard_normal((int(where.sum()), *out.shape[1:]))
+            _kernels().standard_normals(self.np_random, out, columns, where)
+            return
+        rows = np.arange(len(out)) if where is None else np.flatnonzero(where)
+        out[np.ix_(rows, columns)] = self.np_random.standard_normal((len(rows), len(columns)))
 
     def _segway(self) -> tuple[physics.Model, np.ndarray | float]:
         """(physics.Model, max_torque) of every env for the numpy backend: arrays with machine randomisation."""
@@ -258,7 +257,8 @@ class SegwayVectorEnv(VectorEnv):
                 torque=self._torque if in_kernel else None,
                 machines=self._machine if task.machine.enabled else None,
                 history=self._history if task.history_length > 1 else None, action_delay=actuator.action_delay,
-                noise=self._torque_noise if actuator.torque_noise > 0 else None, torque_noise=actuator.torque_noise,
+                noise=self._torque_noise[:, 0] if actuator.torque_noise > 0 else None,
+                torque_noise=actuator.torque_noise,
                 pushes=self._push if pushes else None, steps=self._steps if pushes else None,
                 force=self._force if pushes else None,
                 time_constant=actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
@@ -271,7 +271,8 @@ class SegwayVectorEnv(VectorEnv):
         history[0] = a
         segway, max_torque = self._segway()
         command = disturbances.motor_command(history[task.actuator.action_delay], max_torque,
-                                             self._torque_noise, task.actuator.torque_noise, np.minimum, np.maximum)
+                                             self._torque_noise[:, 0], task.actuator.torque_noise, np.minimum,
+                                             np.maximum)
         force = 0.0
         if task.pushes.enabled:
             force = self._force
@@ -287,17 +288,17 @@ class SegwayVectorEnv(VectorEnv):
         for row, values in enumerate(state):
             self._state[row] = values
 
-    def _observe(self, a: np.ndarray, new_episodes: np.ndarray | None, only: np.ndarray | None = None):
+    def _observe(self, a: np.ndarray, only: np.ndarray | None = None, new_episodes: np.ndarray | None = None):
         """(obs, reward, terminated, info) of the current states under the clipped actions ``a``.
 
-        ``new_episodes`` marks the envs that have just started an episode (their machine goes into info).
         With ``only`` (a partial reset), only those envs draw new sensor noise: the others keep their last
-        draws, so their observation is the one they last returned.
+        draws, so their observation is the one they last returned. ``new_episodes`` (a reset's mask) puts
+        those envs' machines into info.
         """
         task, n = self.task, self.num_envs
         sensor = task.sensor
         if sensor.noisy:
-            self._draw_normals(self._obs_noise, only)
+            self._draw_normals(self._obs_noise, self._noisy_components, only)
         obs = np.empty((n, 4 + task.observe_actions), dtype=np.float32)
         if self.backend == "numba":
             terms = self._terms  # filled in place; info gets copies of its rows
@@ -338,6 +339,7 @@ class SegwayVectorEnv(VectorEnv):
         if task.pushes.enabled:
             info["push_force"] = self._force.copy()
         if task.machine.enabled and new_episodes is not None:
+            # A reset's info (an autoreset's new machines are in ``machines``, not copied into each step's info).
             info[PARAMS_INFO] = self.machines
             info[f"_{PARAMS_INFO}"] = new_episodes.copy()
         return obs, reward, terminated, info

@@ -34,6 +34,7 @@ class SB3Policy:
     def __init__(self, model, obs_normalizer=None):
         self.model = model
         self.obs_normalizer = obs_normalizer
+        self.observation_size = int(model.observation_space.shape[0])  # the leading columns it was trained on
 
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
@@ -43,13 +44,13 @@ class SB3Policy:
         return np.clip(action, -1.0, 1.0)
 
 
-def model_settings(path: Path, algo: str | None) -> tuple[str, dict]:
-    """The algorithm and saved env kwargs of a model in a run folder."""
+def model_settings(path: Path, algo: str | None) -> tuple[str, str | None, dict]:
+    """The algorithm, env id and saved env kwargs of a model in a run folder (env id None if unknown)."""
     config = runs.load_config(path.parent) or {}
     algo = algo or config.get("algo")
     if not algo:
         raise PolicyError(f"{path}: no {runs.CONFIG} beside it names the algorithm; pass --algo")
-    return str(algo), dict(config.get("env_kwargs") or {})
+    return str(algo), config.get("env_id"), dict(config.get("env_kwargs") or {})
 
 
 def check_model_file(path: str | Path) -> Path:
@@ -68,7 +69,7 @@ def check_model_file(path: str | Path) -> Path:
 def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> SB3Policy:
     """Load an SB3 model (and its VecNormalize statistics) and check its spaces against the env."""
     path = check_model_file(path)
-    algo, _ = model_settings(path, algo)
+    algo, _, _ = model_settings(path, algo)
     cls = algorithm_class(algo)
     try:
         model = cls.load(path, device="cpu")
@@ -79,12 +80,13 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> S
     from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
     probe = SegwaySB3VecEnv(num_envs=1, **env_kwargs)
-    if model.observation_space.shape != probe.observation_space.shape:
-        raise PolicyError(f"{path}: the model observes shape {model.observation_space.shape}, "
-                          f"Segway-v0 gives {probe.observation_space.shape}")
+    size, env_size = model.observation_space.shape, probe.observation_space.shape
+    if len(size) != 1 or not 4 <= size[0] <= env_size[0]:
+        raise PolicyError(f"{path}: the model observes shape {size}, the env gives {env_size} "
+                          f"(a model may read the first columns of a longer observation, not more)")
     if model.action_space.shape != probe.action_space.shape:
         raise PolicyError(f"{path}: the model acts with shape {model.action_space.shape}, "
-                          f"Segway-v0 takes {probe.action_space.shape}")
+                          f"the env takes {probe.action_space.shape}")
     normalizer = None
     stats = runs.vecnormalize_for(path)
     if stats is not None:

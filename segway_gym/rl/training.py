@@ -176,8 +176,10 @@ def _make_vec_env(env_id, env_kwargs, n_envs, seed, vec_env, monitor_dir):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     if vec_env == "batched":
-        if env_id != "Segway-v0":
-            raise ConfigError("--vec-env batched serves Segway-v0 only; use dummy or subproc for other envs")
+        from segway_gym.envs.registration import ENV_IDS
+
+        if env_id not in ENV_IDS:
+            raise ConfigError(f"--vec-env batched serves {', '.join(ENV_IDS)}; use dummy or subproc for other envs")
         from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
         venv = SegwaySB3VecEnv(num_envs=n_envs, seed=seed, **env_kwargs)

@@ -72,9 +72,16 @@ class MachineRandomization:
         """The randomised fields' indices in :data:`~segway_gym.sim.params.PARAM_FIELDS`."""
         return [PARAM_FIELDS.index(name) for name, _, _ in self.param_ranges]
 
-    def sample(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """The randomised fields of ``count`` machines, shape (len(rows), count): uniform, field by field."""
-        return np.array([rng.uniform(low, high, count) for _, low, high in self.param_ranges]).reshape(-1, count)
+    @property
+    def draws(self) -> int:
+        """Uniform draws per episode: one per randomised field."""
+        return len(self.param_ranges)
+
+    def from_uniforms(self, uniforms: np.ndarray) -> np.ndarray:
+        """The randomised fields of each machine, (len(rows), count), from (count, draws) uniforms in [0, 1)."""
+        low = np.array([low for _, low, _ in self.param_ranges])
+        high = np.array([high for _, _, high in self.param_ranges])
+        return (low + (high - low) * uniforms).T  # numpy's own uniform(low, high), to the bit
 
     def machine(self, nominal: SegwayParams, values) -> SegwayParams:
         """The machine with the randomised fields set to ``values`` (one per field, in order)."""
@@ -109,9 +116,19 @@ class SensorModel:
     def enabled(self) -> bool:
         return self.noisy or self.tilt_bias > 0 or self.position_resolution > 0
 
-    def sample_bias(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """Each episode's tilt bias (rad); no draw when there is none."""
-        return rng.uniform(-self.tilt_bias, self.tilt_bias, count) if self.tilt_bias > 0 else np.zeros(count)
+    @property
+    def draws(self) -> int:
+        """Uniform draws per episode: the tilt bias, if there is one."""
+        return int(self.tilt_bias > 0)
+
+    def bias_from_uniforms(self, uniforms: np.ndarray) -> np.ndarray:
+        """Each episode's tilt bias (rad), uniform in ±tilt_bias, from (count,) uniforms in [0, 1)."""
+        return -self.tilt_bias + (2.0 * self.tilt_bias) * uniforms
+
+    @property
+    def noisy_components(self) -> list[int]:
+        """The observed components that get noise: only those are drawn, in order."""
+        return [k for k, std in enumerate(self.obs_noise) if std > 0]
 
     def env_kwargs(self) -> dict:
         return {"obs_noise": list(self.obs_noise), "tilt_bias": self.tilt_bias,
@@ -191,16 +208,24 @@ class PushModel:
     def duration_steps(self, dt: float) -> int:
         return max(1, round(self.push_duration / dt))
 
-    def schedule(self, rng: np.random.Generator, now, dt: float):
-        """The next push of each env, idle from step ``now`` (an int array): ``(start, end, force)``.
+    draws = 3
+    """Uniform draws per push: its idle steps, its magnitude, its direction."""
 
-        Draws, for all these envs at once: the idle steps (geometric), the
-        magnitudes (uniform), the directions. The push acts during steps start <= t < end.
+    def schedule(self, rng: np.random.Generator, now, dt: float):
+        """The next push of each env, idle from step ``now`` (an int array): ``(start, end, force)``."""
+        return self.from_uniforms(now, rng.random((len(now), self.draws)), dt)
+
+    def from_uniforms(self, now, uniforms: np.ndarray, dt: float):
+        """:meth:`schedule` from (count, 3) uniforms in [0, 1). The push acts during steps start <= t < end.
+
+        The idle steps are geometric with success probability p = 1 - exp(-rate·dt), by inversion:
+        1 + floor(log(1 - u) / log(1 - p)), where log(1 - p) = -rate·dt.
         """
-        count = len(now)
-        start = now + rng.geometric(-math.expm1(-self.push_rate * dt), count) - 1
-        magnitude = rng.uniform(*self.push_force, count)
-        direction = rng.integers(0, 2, count) * 2 - 1
+        idle = 1 + np.floor(np.log1p(-uniforms[:, 0]) / (-self.push_rate * dt)).astype(np.int64)
+        start = now + idle - 1
+        low, high = self.push_force
+        magnitude = low + (high - low) * uniforms[:, 1]
+        direction = np.where(uniforms[:, 2] < 0.5, -1.0, 1.0)
         return start, start + self.duration_steps(dt), magnitude * direction
 
     def env_kwargs(self) -> dict:
