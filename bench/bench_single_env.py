@@ -1,6 +1,6 @@
-"""Steps/s of Segway-v0 against CartPole-v1, both through gym.make, in one process.
+"""Steps/s of a Segway env against CartPole-v1, both through gym.make, in one process.
 
-    python bench/bench_single_env.py [--rounds 9] [--steps 20000]
+    python bench/bench_single_env.py [--rounds 9] [--steps 20000] [--env SegwayRobust-v0]
 
 Rounds alternate between the two envs so that machine noise hits both alike;
 the figure to quote is the median of the per-round ratios. Both envs step with
@@ -33,9 +33,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--env", default="Segway-v0", choices=segway_gym.ENV_IDS)
     args = parser.parse_args()
 
-    segway = gym.make("Segway-v0")
+    segway = gym.make(args.env)
     cartpole = gym.make("CartPole-v1")
     # A small constant torque: the Segway falls and resets now and then, like CartPole does.
     segway_action = np.array([0.05], dtype=np.float32)
@@ -49,9 +50,9 @@ def main() -> None:
         segway_rates.append(s)
         cartpole_rates.append(c)
         ratios.append(s / c)
-        print(f"round {round_index}: Segway-v0 {s:9.0f} steps/s   CartPole-v1 {c:9.0f} steps/s   ratio {s / c:.2f}")
+        print(f"round {round_index}: {args.env} {s:9.0f} steps/s   CartPole-v1 {c:9.0f} steps/s   ratio {s / c:.2f}")
     print(
-        f"median: Segway-v0 {statistics.median(segway_rates):.0f} steps/s, "
+        f"median: {args.env} {statistics.median(segway_rates):.0f} steps/s, "
         f"CartPole-v1 {statistics.median(cartpole_rates):.0f} steps/s, "
         f"ratio {statistics.median(ratios):.2f}"
     )

@@ -27,6 +27,7 @@ import hashlib
 import inspect
 
 import numba
+import numpy as np
 from numba.extending import register_jitable
 
 from segway_gym.envs import reward as reward_module
@@ -66,8 +67,12 @@ def _kernels(digest: str):
         True, if given), the given ``columns`` of each, in order; the rest of ``out`` keeps its values.
         One thread: a generator has one stream."""
         digest  # noqa: B018  (a closure cell: part of the cache key)
-        for i in range(out.shape[0]):
-            if where is None or where[i]:
+        if where is None:  # two loops: one test of the mask per row made this three times slower
+            for i in range(out.shape[0]):
+                for k in columns:
+                    out[i, k] = rng.standard_normal()
+        else:
+            for i in np.flatnonzero(where):
                 for k in columns:
                     out[i, k] = rng.standard_normal()
 
