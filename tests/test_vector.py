@@ -119,7 +119,8 @@ def test_reset_mask_resets_only_those_envs():
 
 
 @pytest.mark.parametrize("bad", [np.zeros((3, 1)), np.zeros((4, 2)), np.array([[0.0], [np.nan], [0.0], [0.0]]),
-                                 np.array([0.0, 0.0, np.inf, 0.0]), "x"])
+                                 np.array([0.0, 0.0, np.inf, 0.0]), "x", ["0.5"] * 4, np.ones((4, 1), dtype=bool),
+                                 [True, False, True, False], None])
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_bad_actions_raise_and_change_no_env(bad, backend):
     vec = SegwayVectorEnv(4, backend=backend)
@@ -228,3 +229,24 @@ def test_the_batch_pickles_and_deep_copies_in_every_state(backend, kwargs):
                 np.testing.assert_array_equal(a, b)
         if env.render_mode:
             np.testing.assert_array_equal(twin.render(), clone.render())
+
+
+def test_sb3_vecenv_over_the_robust_batch_reports_new_machines_and_trains():
+    from stable_baselines3 import PPO
+
+    from segway_gym import ROBUST_DEFAULTS
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
+
+    venv = SegwaySB3VecEnv(num_envs=4, seed=0, max_episode_steps=15, **ROBUST_DEFAULTS)
+    assert venv.observation_space.shape == (5,)
+    venv.reset()
+    ended = 0
+    for _ in range(40):
+        obs, _, done, infos = venv.step(np.zeros((4, 1), dtype=np.float32))
+        for i in np.flatnonzero(done):
+            ended += 1
+            machine = infos[i]["params"]  # the new episode's machine, for the env that reset
+            assert 85 <= machine["body_mass"] <= 155
+            assert machine["body_mass"] == venv.venv.machines["body_mass"][i]
+    assert ended >= 8
+    PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(256)
