@@ -1,6 +1,7 @@
 """Env-steps/s of SegwayVectorEnv against CartPoleVectorEnv, the bare RK4 kernel and the robust env.
 
     python bench/bench_vector.py [--sizes 1 64 1024 4096 16384] [--backend auto] [--rounds 5] [--seconds 0.5]
+                                 [--busy] [--threads N]
 
 For each N, the four run in alternating rounds in this one process; the
 figures are medians over the rounds, and each ratio is the median of the
@@ -9,11 +10,18 @@ that N (physics.integrate compiled in a parallel loop, or on numpy arrays): no
 actions, rewards, termination or resets. "robust" is the same batch with every
 disturbance of SegwayRobust-v0 on (machines, sensor noise, bias, encoder,
 motor lag, delay, torque noise, pushes, the last action observed).
+
+--busy starts a process that spins on one core for the whole run, the way a
+second training run or the test suite would sit beside a user's job; the
+figures then show what the batch keeps when one core is taken. --threads sets
+numba's thread count for the run (default: the env's own choice).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import statistics
 import time
 
@@ -31,6 +39,13 @@ def rate(step, n: int, seconds: float) -> float:
         step()
         count += 1
     return count * n / elapsed
+
+
+def spin(core: int) -> None:
+    """Keep one core busy: pinned to it, a pure-Python loop."""
+    os.sched_setaffinity(0, {core})
+    while True:
+        pass
 
 
 def bare_kernel(backend: str, n: int, rng: np.random.Generator):
@@ -61,7 +76,25 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=0.5, help="per measurement")
     parser.add_argument("--backend", choices=("auto", "numpy", "numba"), default="auto")
+    parser.add_argument("--busy", action="store_true", help="spin a process on one core during the run")
+    parser.add_argument("--threads", type=int, help="numba threads for the run")
     args = parser.parse_args()
+    if args.threads is not None:
+        import numba
+
+        numba.set_num_threads(args.threads)
+    neighbour = None
+    if args.busy:
+        neighbour = multiprocessing.Process(target=spin, args=(max(os.sched_getaffinity(0)),), daemon=True)
+        neighbour.start()
+    try:
+        run(args)
+    finally:
+        if neighbour is not None:
+            neighbour.terminate()
+
+
+def run(args) -> None:
     print(f"{'N':>6} {'backend':>8} {'Segway step/s':>14} {'CartPole step/s':>16} {'kernel step/s':>14} "
           f"{'robust step/s':>14} {'vs CartPole':>12} {'vs kernel':>10} {'robust/nominal':>15}")
     for n in args.sizes:
@@ -88,6 +121,12 @@ def main() -> None:
             return statistics.median(x / y for x, y in zip(results[a], results[b], strict=True))
 
         med = {k: statistics.median(v) for k, v in results.items()}
+        if os.environ.get("BENCH_DEBUG"):
+            for label, env in (("nominal", segway), ("robust", robust)):
+                chooser = env._threads
+                if chooser is not None:
+                    print(f"  [{label}] threads {chooser.current}, averages (us) "
+                          f"{ {c: round(t * 1e6) for c, t in chooser.average.items()} }")
         print(f"{n:>6} {segway.backend:>8} {med['segway']:>14,.0f} {med['cartpole']:>16,.0f} {med['kernel']:>14,.0f} "
               f"{med['robust']:>14,.0f} {ratio('segway', 'cartpole'):>12.2f} {ratio('segway', 'kernel'):>10.2f} "
               f"{ratio('robust', 'segway'):>15.2f}")

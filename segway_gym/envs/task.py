@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from gymnasium import logger, spaces
@@ -206,25 +207,33 @@ class SegwayTask:
 
     def _start_from_uniforms(self, uniforms: np.ndarray) -> np.ndarray:
         # numpy's own uniform(-noise, noise), to the bit, without its slower path for array bounds.
+        low, span = self._start_bounds
+        return low + span * uniforms
+
+    @cached_property
+    def _start_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         noise = np.asarray(self.reset_noise)
-        return -noise + (2.0 * noise) * uniforms
+        return -noise, 2.0 * noise
+
+    @cached_property
+    def _episode_layout(self) -> tuple[int, int, int, int]:
+        """Where each model's uniforms lie in an episode's draws: the machine's from, the bias's, the push's, width."""
+        machine = 4 + self.machine.draws
+        bias = machine + self.sensor.draws
+        return 4, machine, bias, bias + (self.pushes.draws if self.pushes.enabled else 0)
 
     def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None) -> Episodes:
         """The draws of ``count`` new episodes, in one call and one fixed layout that both envs share: per
-        episode, the start (unless given), the machine, the tilt bias, the first push. On the perfect
-        machine this is :meth:`sample_start`'s stream exactly."""
-        models = (self.machine.draws, self.sensor.draws, self.pushes.draws if self.pushes.enabled else 0)
-        widths = ((4 if start is None else 0), *models)
-        if not any(widths):
-            return Episodes(start, None, None, None)
-        uniforms = rng.random((count, sum(widths)))
-        cut = np.cumsum((0, *widths))
+        episode, the start, the machine, the tilt bias, the first push. On the perfect machine this is
+        :meth:`sample_start`'s stream exactly. A given ``start`` replaces the drawn one (the draws are the same)."""
+        machine_from, bias_from, push_from, width = self._episode_layout
+        uniforms = rng.random((count, width))
         if start is None:
             start = self._start_from_uniforms(uniforms[:, :4])
-        machine = self.machine.from_uniforms(uniforms[:, cut[1]:cut[2]]) if models[0] else None
-        bias = self.sensor.bias_from_uniforms(uniforms[:, cut[2]]) if models[1] else None
-        push = (self.pushes.from_uniforms(np.zeros(count, dtype=np.int64), uniforms[:, cut[3]:], self.dt)
-                if models[2] else None)
+        machine = self.machine.from_uniforms(uniforms[:, machine_from:bias_from]) if self.machine.enabled else None
+        bias = self.sensor.bias_from_uniforms(uniforms[:, bias_from]) if self.sensor.draws else None
+        push = (self.pushes.from_uniforms(np.zeros(count, dtype=np.int64), uniforms[:, push_from:], self.dt)
+                if self.pushes.enabled else None)
         return Episodes(start, machine, bias, push)
 
     def machine_array(self, count: int) -> np.ndarray:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import nullcontext
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -79,6 +81,10 @@ class SegwayVectorEnv(VectorEnv):
       (:mod:`segway_gym.envs.kernels`, needs ``segway-gym[fast]``); ``"auto"``
       (default) takes numba when it is installed and ``num_envs >= 256``,
       where it pays for its import (~0.5 s). Both give the same numbers.
+    * ``num_threads``: the numba backend's threads, ``"auto"`` (default: chosen
+      step by step from measured times, so that a busy neighbour core moves it
+      to one thread and a quiet machine back to all; :mod:`segway_gym.envs.threads`)
+      or a fixed count.
 
     Made by ``gym.make_vec("Segway-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
 
@@ -94,7 +100,8 @@ class SegwayVectorEnv(VectorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
-                 render_mode: str | None = None, backend: str = "auto", **task_kwargs: Any):
+                 render_mode: str | None = None, backend: str = "auto", num_threads: int | str = "auto",
+                 **task_kwargs: Any):
         self.num_envs = integer("num_envs", num_envs)
         self.max_episode_steps = integer("max_episode_steps", max_episode_steps)
         check_render_mode(render_mode, self.metadata["render_modes"])
@@ -107,6 +114,18 @@ class SegwayVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.backend = _resolve_backend(backend, self.num_envs)
+        if num_threads != "auto":
+            if isinstance(num_threads, str):
+                raise ValueError(f"num_threads must be 'auto' or a positive integer, got {num_threads!r}")
+            num_threads = integer("num_threads", num_threads)
+        self._threads = None
+        if self.backend == "numba":
+            from segway_gym.envs.threads import ThreadChooser
+
+            self._threads = ThreadChooser(num_threads)
+        # A diverging state overflows quietly in numba; numpy's warnings are silenced to match, and the
+        # divergence warning says it once.
+        self._quiet = partial(np.errstate, over="ignore", invalid="ignore") if self.backend == "numpy" else nullcontext
         self._weights_tuple = self.task.weights.as_tuple()
         self._machine_rows = self.task.machine.rows
         self._nominal_machine = (physics.model(self.task.params), self.task.params.max_torque)
@@ -123,7 +142,6 @@ class SegwayVectorEnv(VectorEnv):
         self._one_column = np.zeros(1, dtype=np.int64)
         self._noisy_components = np.array(task.sensor.noisy_components, dtype=np.int64)
         self._obs_noise = np.zeros((n, 4))
-        self._terms = np.zeros((6, n))  # the numba kernel's cost terms and their sum
         self._steps = np.zeros(n, dtype=np.int64)
         self._prev_done = np.zeros(n, dtype=bool)
         self._warned_divergence = False
@@ -172,13 +190,13 @@ class SegwayVectorEnv(VectorEnv):
             start = self.task.validate_start(options["state"], shape=(self.num_envs, 4))[mask]
         if self._state is None:
             self._state = np.zeros((4, self.num_envs))
-        self._begin_episodes(mask, start)
+        self._begin_episodes(np.flatnonzero(mask), start)
         obs, _, _, info = self._observe(np.zeros(self.num_envs), only=partial, new_episodes=mask)
         return obs, info
 
-    def _begin_episodes(self, mask: np.ndarray, start: np.ndarray | None) -> None:
-        """New episodes for the masked envs, from the task's draws (starts drawn unless given)."""
-        index = np.flatnonzero(mask)  # integer indexing: faster than a mask for the few envs of an autoreset
+    def _begin_episodes(self, index: np.ndarray, start: np.ndarray | None) -> None:
+        """New episodes for the envs of ``index`` (integers: faster than a mask for the few envs of an
+        autoreset), from the task's draws (starts drawn unless given)."""
         episodes = self.task.sample_episodes(self.np_random, len(index), start)
         self._state[:, index] = episodes.start.T
         if episodes.machine is not None:
@@ -202,8 +220,9 @@ class SegwayVectorEnv(VectorEnv):
         any_resetting = bool(resetting.any())
         if task.actuator.torque_noise > 0:
             self._draw_normals(self._torque_noise, self._one_column, ~resetting if any_resetting else None)
-        # A diverging state overflows quietly, as in numba; the divergence warning says it once.
-        with np.errstate(over="ignore", invalid="ignore"):
+        if self._threads is not None:
+            self._threads.begin()
+        with self._quiet():
             self._advance(a)
         self._steps += 1
         if task.pushes.enabled:
@@ -215,16 +234,19 @@ class SegwayVectorEnv(VectorEnv):
                                          strict=True):
                     array[ended] = values
         if any_resetting:
-            self._begin_episodes(resetting, None)
-            a[resetting] = 0.0
-            self._force[resetting] = 0.0
-        with np.errstate(over="ignore", invalid="ignore"):
+            index = np.flatnonzero(resetting)
+            self._begin_episodes(index, None)
+            a[index] = 0.0
+            self._force[index] = 0.0
+        with self._quiet():
             obs, reward, terminated, info = self._observe(a)
+        if self._threads is not None:
+            self._threads.end()
         truncated = self._steps >= self.max_episode_steps
         if any_resetting:
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
+            reward[index] = 0.0
+            terminated[index] = False
+            truncated[index] = False
         self._prev_done = terminated | truncated
         return obs, reward, terminated, truncated, info
 
@@ -236,6 +258,10 @@ class SegwayVectorEnv(VectorEnv):
             return
         rows = np.arange(len(out)) if where is None else np.flatnonzero(where)
         out[np.ix_(rows, columns)] = self.np_random.standard_normal((len(rows), len(columns)))
+
+    def _pass(self):
+        """A compiled pass of this step: timed for the thread choice, with this step's thread count."""
+        return self._threads.timed() if self._threads is not None else nullcontext()
 
     def _segway(self) -> tuple[physics.Model, np.ndarray | float]:
         """(physics.Model, max_torque) of every env for the numpy backend: arrays with machine randomisation."""
@@ -252,16 +278,17 @@ class SegwayVectorEnv(VectorEnv):
             actuator, pushes = task.actuator, task.pushes.enabled
             # The torque array goes into the kernel only where it is more than action × max_torque.
             in_kernel = task.machine.enabled or actuator.motor_time_constant > 0 or actuator.torque_noise > 0
-            _kernels().advance(
-                self._state, a, *self._nominal_machine, task.dt, task.substeps,
-                torque=self._torque if in_kernel else None,
-                machines=self._machine if task.machine.enabled else None,
-                history=self._history if task.history_length > 1 else None, action_delay=actuator.action_delay,
-                noise=self._torque_noise[:, 0] if actuator.torque_noise > 0 else None,
-                torque_noise=actuator.torque_noise,
-                pushes=self._push if pushes else None, steps=self._steps if pushes else None,
-                force=self._force if pushes else None,
-                time_constant=actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
+            with self._pass():
+                _kernels().advance(
+                    self._state, a, *self._nominal_machine, task.dt, task.substeps,
+                    torque=self._torque if in_kernel else None,
+                    machines=self._machine if task.machine.enabled else None,
+                    history=self._history if task.history_length > 1 else None, action_delay=actuator.action_delay,
+                    noise=self._torque_noise[:, 0] if actuator.torque_noise > 0 else None,
+                    torque_noise=actuator.torque_noise,
+                    pushes=self._push if pushes else None, steps=self._steps if pushes else None,
+                    force=self._force if pushes else None,
+                    time_constant=actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
             if not in_kernel:
                 np.multiply(self._history[actuator.action_delay] if task.history_length > 1 else a,
                             task.params.max_torque, out=self._torque)
@@ -301,15 +328,16 @@ class SegwayVectorEnv(VectorEnv):
             self._draw_normals(self._obs_noise, self._noisy_components, only)
         obs = np.empty((n, 4 + task.observe_actions), dtype=np.float32)
         if self.backend == "numba":
-            terms = self._terms  # filled in place; info gets copies of its rows
+            terms = np.empty((6, n))  # fresh each step: info holds views of its rows
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
-            _kernels().observe(
-                self._state, a, self._nominal_machine[0], self._weights_tuple, task.tilt_limit, task.track_limit,
-                obs, terms, energy, reward, terminated, machines=self._machine if task.machine.enabled else None,
-                history=self._history if task.observe_actions else None,
-                tilt_bias=self._tilt_bias if sensor.tilt_bias > 0 else None,
-                noise=self._obs_noise if sensor.noisy else None, obs_noise=sensor.obs_noise,
-                position_resolution=sensor.position_resolution)
+            with self._pass():
+                _kernels().observe(
+                    self._state, a, self._nominal_machine[0], self._weights_tuple, task.tilt_limit, task.track_limit,
+                    obs, terms, energy, reward, terminated, machines=self._machine if task.machine.enabled else None,
+                    history=self._history if task.observe_actions else None,
+                    tilt_bias=self._tilt_bias if sensor.tilt_bias > 0 else None,
+                    noise=self._obs_noise if sensor.noisy else None, obs_noise=sensor.obs_noise,
+                    position_resolution=sensor.position_resolution)
             cost = terms[5]
         else:
             state = tuple(self._state)
@@ -332,8 +360,8 @@ class SegwayVectorEnv(VectorEnv):
         if not self._warned_divergence and not np.isfinite(energy.sum()):
             self._warned_divergence = True
             warn_diverged()
-        info = {term: values.copy() for term, values in zip(COST_TERMS, terms[:5], strict=True)}
-        info["cost"] = cost.copy()
+        info = dict(zip(COST_TERMS, terms[:5], strict=True))
+        info["cost"] = cost
         info["torque"] = self._torque.copy()
         info["energy"] = energy
         if task.pushes.enabled:
