@@ -2,7 +2,10 @@
 
 import sys
 
-from segway_gym.cli.train import main
-
 if __name__ == "__main__":
+    try:
+        from segway_gym.cli.train import main
+    except KeyboardInterrupt:  # Ctrl-C while Python imports: nothing has been written yet
+        print("train.py: interrupted while starting; nothing was written", file=sys.stderr)
+        sys.exit(130)
     sys.exit(main())

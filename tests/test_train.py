@@ -101,7 +101,7 @@ def test_resume_continues_the_step_count(ppo_run):
     from stable_baselines3 import PPO
 
     assert PPO.load(out / "model.zip", device="cpu").num_timesteps >= 3072
-    steps = sorted(int(p.stem.split("_")[1]) for p in (out / "checkpoints").glob("checkpoint_*_steps.zip"))
+    steps = sorted(int(p.stem.split("_")[1]) for p in (out / "checkpoints").glob("*_steps.zip"))
     assert steps[-1] >= 3072
 
 
@@ -119,7 +119,7 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
     stdout, stderr = process.communicate(timeout=120)
     assert process.returncode == 0, stderr
     assert "stopped by signal" in stdout
-    checkpoints = list((out / "checkpoints").glob("checkpoint_*_steps.zip"))
+    checkpoints = list((out / "checkpoints").glob("*_steps.zip"))
     assert checkpoints and not list((out / "checkpoints").glob(".*.tmp"))
     from stable_baselines3 import PPO
 
@@ -134,8 +134,8 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
      (["--algo", "ppo", "--hyperparams", "{bad}"], "no such hyperparameter file"),
      (["--algo", "ppo", "--set", "not_a_hyperparameter:1"], "does not take"),
      (["--algo", "ppo", "--out", "/proc/segway_run"], "cannot write"),
-     (["--resume", "/nonexistent_run"], "no config.yml"),
-     (["--algo", "ppo", "--set", "policy:NoSuchPolicy"], "PPO takes one of"),
+     (["--resume", "/nonexistent_run"], "no such folder"),
+     (["--algo", "ppo", "--set", "policy:NoSuchPolicy"], "PPO on a Segway env takes one of"),
      (["--algo", "ppo", "--set", "policy:MirrorSACPolicy"], "serves sac, not ppo"),
      (["--algo", "ppo", "--set", "normalize:true"], "needs raw observations"),
      (["--algo", "sac", "--set", "policy:MirrorSACPolicy", "policy_kwargs:{activation_fn: relu}"], "must be odd"),
@@ -163,7 +163,7 @@ def test_bad_yaml_is_a_clear_error(tmp_path):
 
 
 def test_linear_schedule_and_policy_kwargs_are_built():
-    from segway_gym.rl.training import algorithm_kwargs
+    from segway_gym.rl.hyperparams import algorithm_kwargs
 
     kwargs = algorithm_kwargs({"learning_rate": "lin_1e-3", "n_timesteps": 5, "normalize": True,
                                "policy_kwargs": {"activation_fn": "tanh", "net_arch": [8]}}, "ppo")
@@ -227,8 +227,8 @@ def test_scaled_observation_keeps_the_zero_and_refuses_bad_scales():
 
 
 def test_features_extractor_is_named_in_the_hyperparameters():
+    from segway_gym.rl.hyperparams import ConfigError, algorithm_kwargs
     from segway_gym.rl.symmetric import ScaledObservation
-    from segway_gym.rl.training import ConfigError, algorithm_kwargs
 
     kwargs = algorithm_kwargs({"policy_kwargs": {"features_extractor_class": "ScaledObservation",
                                                  "features_extractor_kwargs": {"scale": [1, 1, 1, 1]}}}, "sac")

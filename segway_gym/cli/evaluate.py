@@ -78,8 +78,17 @@ def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed:
         models.check_model_file(spec)
     saved = {}
     if model_specs:
-        # Models are scored on the task they were trained on, unless the command line says otherwise.
-        _, run_env_id, saved = models.model_settings(Path(model_specs[0]), algo)
+        # Models are scored on the task they were trained on, unless the command line says otherwise; models
+        # of different tasks cannot share one table.
+        tasks = {}
+        for spec in model_specs:
+            _, run_env_id, kwargs = models.model_settings(Path(spec), algo)
+            tasks.setdefault((run_env_id or env_id, repr(sorted(kwargs.items()))), (spec, run_env_id, kwargs))
+        if len(tasks) > 1 and env_id is None and not cli_kwargs:
+            (first, *_), (second, *_) = list(tasks.values())[:2]
+            raise baselines.PolicyError(f"{first} and {second} were trained on different tasks and cannot share one "
+                                        f"table; evaluate them apart, or name the task with --env/--env-kwargs")
+        _, run_env_id, saved = next(iter(tasks.values()))
         env_id = env_id or run_env_id
     env_id = env_id or "Segway-v0"
     env_kwargs = registration.env_kwargs(env_id, {**saved, **cli_kwargs})
@@ -102,7 +111,7 @@ def evaluate(args) -> dict:
 
     from segway_gym.control import baselines, evaluation
     from segway_gym.envs.task import MAX_EPISODE_STEPS
-    from segway_gym.rl.training import parse_overrides
+    from segway_gym.rl.hyperparams import parse_overrides
 
     env_id, env_kwargs, resolved, model_names = resolve_policies(
         args.policies, parse_overrides(args.env_kwargs), args.algo, args.seed, args.env)
@@ -285,9 +294,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--episodes must be at least 1")
     if args.video and args.out is None:
         parser.error("--video needs --out")
+
     from segway_gym.control.baselines import PolicyError
 
     try:
+        if not (np.isfinite(args.roa_max_rate) and args.roa_max_rate > 0):
+            raise ValueError(f"--roa-max-rate must be a positive number (rad/s), got {args.roa_max_rate}")
+        if args.roa_grid < 2:
+            raise ValueError(f"--roa-grid must be at least 2, got {args.roa_grid}")
         evaluate(args)
     except (PolicyError, ValueError, TypeError) as error:
         print(f"evaluate.py: error: {error}", file=sys.stderr)

@@ -9,6 +9,7 @@ arbitrary code. Load only models you trust.
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -44,13 +45,42 @@ class SB3Policy:
         return np.clip(action, -1.0, 1.0)
 
 
+def zip_algorithm(path: Path) -> str | None:
+    """The algorithm an SB3 zip was saved by, from the hyperparameters its ``data`` entry holds (no unpickling):
+    TD3 has a policy delay, SAC a target entropy, PPO epochs, A2C a rollout buffer without them."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            keys = set(json.loads(archive.read("data")))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    for key, algo in (("policy_delay", "td3"), ("target_entropy", "sac"), ("n_epochs", "ppo"),
+                      ("rollout_buffer_class", "a2c")):
+        if key in keys:
+            return algo
+    return None
+
+
 def model_settings(path: Path, algo: str | None) -> tuple[str, str | None, dict]:
-    """The algorithm, env id and saved env kwargs of a model in a run folder (env id None if unknown)."""
-    config = runs.load_config(path.parent) or {}
-    algo = algo or config.get("algo")
+    """The algorithm, env id and env kwargs of a model, from its run folder (its own or, for a checkpoint,
+    the one above) and the zip itself; ``algo`` must agree with what saved the zip. Env id None if unknown."""
+    path = Path(path)
+    run_dir = runs.find_run_dir(path)
+    config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
+    saved = zip_algorithm(path)
+    if algo is not None and saved is not None and algo.lower() != saved:
+        raise PolicyError(f"{path}: saved by {saved.upper()}, not {algo.upper()} (--algo {algo})")
+    algo = algo or config.get("algo") or saved
     if not algo:
-        raise PolicyError(f"{path}: no {runs.CONFIG} beside it names the algorithm; pass --algo")
-    return str(algo), config.get("env_id"), dict(config.get("env_kwargs") or {})
+        raise PolicyError(f"{path}: neither the zip nor a {runs.CONFIG} beside it names the algorithm; pass --algo")
+    return str(algo).lower(), config.get("env_id"), dict(config.get("env_kwargs") or {})
+
+
+def normalises_observations(path: Path) -> bool:
+    """Whether the model's run trained on VecNormalize'd observations (so it needs their statistics)."""
+    run_dir = runs.find_run_dir(path)
+    config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
+    normalize = (config.get("hyperparams") or {}).get("normalize", False)
+    return bool(normalize.get("norm_obs", True) if isinstance(normalize, dict) else normalize)
 
 
 def check_model_file(path: str | Path) -> Path:
@@ -67,10 +97,14 @@ def check_model_file(path: str | Path) -> Path:
 
 
 def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> SB3Policy:
-    """Load an SB3 model (and its VecNormalize statistics) and check its spaces against the env."""
+    """Load an SB3 model and its own VecNormalize statistics, and check its spaces against the env."""
     path = check_model_file(path)
     algo, _, _ = model_settings(path, algo)
     cls = algorithm_class(algo)
+    stats = runs.vecnormalize_path(path)
+    if normalises_observations(path) and not stats.is_file():
+        raise PolicyError(f"{path}: its run normalises observations, but {stats.name} is missing beside it; "
+                          f"without it the model would see raw observations")
     try:
         model = cls.load(path, device="cpu")
     except Exception as error:  # SB3 raises many kinds for a damaged or foreign file
@@ -88,8 +122,7 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> S
         raise PolicyError(f"{path}: the model acts with shape {model.action_space.shape}, "
                           f"the env takes {probe.action_space.shape}")
     normalizer = None
-    stats = runs.vecnormalize_for(path)
-    if stats is not None:
+    if stats.is_file():
         from stable_baselines3.common.vec_env import VecNormalize
 
         try:
