@@ -19,12 +19,13 @@ from segway_gym.envs.reward import RewardWeights
 from segway_gym.envs.segway import SegwayEnv
 from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
 from segway_gym.envs.vector import SegwayVectorEnv
+from segway_gym.envs.wrappers import ShapedReward
 from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
 from segway_gym.sim.params import SegwayParams
 
 __version__ = "0.2.0"
-__all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "SegwayTask", "RewardWeights", "MachineRandomization",
-           "SensorModel", "ActuatorModel", "PushModel", "ENV_IDS", "ROBUST_DEFAULTS", "MAX_EPISODE_STEPS",
-           "__version__"]
+__all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "SegwayTask", "RewardWeights", "ShapedReward",
+           "MachineRandomization", "SensorModel", "ActuatorModel", "PushModel", "ENV_IDS", "ROBUST_DEFAULTS",
+           "MAX_EPISODE_STEPS", "__version__"]
 
 register_envs()

@@ -52,11 +52,11 @@ def test_ppo_run_folder_is_complete(ppo_run):
     assert {"timesteps", "success_rate", "return_ratio_to_lqr", "cost_ratio_to_lqr"} <= set(header)
 
 
-def test_train_env_kwargs_shape_training_only(ppo_run):
+def test_env_wrapper_shapes_training_only(ppo_run):
     out, _ = ppo_run
     config = yaml.safe_load((out / "config.yml").read_text())
     assert config["env_kwargs"] == {}  # evaluation: Segway-v0 itself
-    assert config["hyperparams"]["train_env_kwargs"]["max_episode_steps"] == 250
+    assert {"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 250}} in config["hyperparams"]["env_wrapper"]
     monitor = next((out / "monitor").glob("*.csv")).read_text().splitlines()
     lengths = [int(float(line.split(",")[1])) for line in monitor[2:]]
     assert lengths and max(lengths) <= 250

@@ -1,19 +1,20 @@
 # PPO on Segway-v0. Tuned with bench/bench_training.py; see README "Training".
+# An RL Baselines3 Zoo config: `python -m rl_zoo3.train --algo ppo --env Segway-v0
+# --gym-packages segway_gym -conf segway_gym/hyperparams/ppo.yml` and train.py read it alike.
 Segway-v0:
   n_timesteps: 2.0e+5
   n_envs: 8
-  # An odd actor (segway_gym.symmetric): zero torque at the upright at rest, so no bias
+  # An odd actor (segway_gym.rl.symmetric): zero torque at the upright at rest, so no bias
   # leaves the Segway parked away from x = 0. It needs raw observations.
-  policy: MirrorMlpPolicy
+  policy: segway_gym.rl.symmetric.MirrorActorCriticPolicy
   normalize: false
-  # Training-only reward shaping, evaluation keeps Segway-v0's own cost. Ten times the
+  # Training-only reward shaping; evaluation keeps Segway-v0's own cost. Ten times the
   # position and velocity weights make the slow return to x = 0 worth learning (LQR for
   # these weights costs 1.07x the default LQR on the default cost); 2.5 s episodes, with
   # bootstrapping at the time limit, give four times the starts per step.
-  train_env_kwargs:
-    position_weight: 1.0
-    velocity_weight: 1.0
-    max_episode_steps: 250
+  env_wrapper:
+    - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
+    - segway_gym.envs.wrappers.ShapedReward: {position_weight: 1.0, velocity_weight: 1.0}
   n_steps: 256
   batch_size: 256
   n_epochs: 10
@@ -23,7 +24,4 @@ Segway-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs:
-    log_std_init: -1.0
-    net_arch: [64, 64]
-    activation_fn: tanh
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh)"

@@ -1,24 +1,20 @@
 # SAC on Segway-v0. Tuned with bench/bench_training.py; see README "Training".
+# An RL Baselines3 Zoo config: `python -m rl_zoo3.train --algo sac --env Segway-v0
+# --gym-packages segway_gym -conf segway_gym/hyperparams/sac.yml` and train.py read it alike.
 Segway-v0:
   n_timesteps: 3.0e+4
   n_envs: 1
-  eval_freq: 2000   # SAC peaks and then drifts within 30k steps: evaluate often, keep the best
-  # An odd actor (segway_gym.symmetric): zero torque at the upright at rest. It needs an odd
-  # activation and observations whose zero is the upright, so a fixed scale, not VecNormalize.
-  policy: MirrorSACPolicy
+  # An odd actor (segway_gym.rl.symmetric): zero torque at the upright at rest. It needs an
+  # odd activation and observations whose zero is the upright, so a fixed scale (m, rad,
+  # m/s, rad/s: typical while balancing), not VecNormalize.
+  policy: segway_gym.rl.symmetric.ScaledMirrorSACPolicy
   normalize: false
-  policy_kwargs:
-    net_arch: [64, 64]
-    activation_fn: tanh
-    features_extractor_class: ScaledObservation
-    features_extractor_kwargs:
-      scale: [0.2, 0.05, 0.2, 0.3]   # m, rad, m/s, rad/s: typical while balancing
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_kwargs=dict(scale=[0.2, 0.05, 0.2, 0.3]))"
   # Training-only reward shaping; evaluation keeps Segway-v0's own cost. With these weights
   # the gamma=0.99 LQR optimum costs 1.07x the default LQR on the default cost (1.41x unshaped).
-  train_env_kwargs:
-    position_weight: 3.0
-    velocity_weight: 3.0
-    max_episode_steps: 250
+  env_wrapper:
+    - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
+    - segway_gym.envs.wrappers.ShapedReward: {position_weight: 3.0, velocity_weight: 3.0}
   learning_rate: 1.0e-3
   buffer_size: 100000
   batch_size: 256
@@ -28,3 +24,9 @@ Segway-v0:
   train_freq: 1
   gradient_steps: 2   # two updates per env step: the budget is env steps, not compute
   ent_coef: auto
+
+# train.py's own settings, which RL Zoo does not read (it evaluates every 10k steps by default;
+# pass --eval-freq 2000 to rl_zoo3.train for the same).
+train.py:
+  Segway-v0:
+    eval_freq: 2000   # SAC peaks and then drifts within 30k steps: evaluate often, keep the best

@@ -1,3 +1,4 @@
+# TD3 on Segway-v0: a plain configuration, not tuned (see README "Training").
 Segway-v0:
   n_timesteps: 3.0e+4
   n_envs: 1
@@ -10,6 +11,6 @@ Segway-v0:
   gamma: 0.99
   train_freq: 1
   gradient_steps: 1
-  action_noise: normal_0.1
-  policy_kwargs:
-    net_arch: [64, 64]
+  noise_type: normal
+  noise_std: 0.1
+  policy_kwargs: "dict(net_arch=[64, 64])"

@@ -161,6 +161,8 @@ def new_config(algo: str | None, env_id: str | None, env_kwargs: list[str], seed
         hyperparams = load_hyperparams(algo, env_id, hyperparams_path)
         base_env_kwargs = {}
     hyperparams.update(parse_overrides(overrides))
+    # RL Zoo's env_kwargs are the task's, for training and evaluation alike: they join the run's env settings.
+    base_env_kwargs = {**(hyperparams.pop("env_kwargs", None) or {}), **base_env_kwargs}
     for key, value in (("n_timesteps", timesteps), ("n_envs", n_envs), ("eval_freq", eval_freq),
                        ("eval_episodes", eval_episodes)):
         if value is not None:
@@ -335,15 +337,25 @@ def score(row: dict) -> tuple[float, float]:
 # Building ------------------------------------------------------------------------------------------------
 
 def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
-    """The training VecEnv, monitored into ``monitor`` (a CSV file for the batched env, else a folder)."""
+    """The training VecEnv of the task ``env_kwargs``, monitored into ``monitor`` (a CSV file for the batched env,
+    else a folder).
+
+    The training-only settings (``env_wrapper``: shaping and shorter episodes; the older ``train_env_kwargs``)
+    go on top of the task's; evaluation keeps the task's. The batched env runs no per-env wrappers, so it takes
+    the env arguments that the wrappers equal (:func:`segway_gym.envs.wrappers.as_env_kwargs`).
+    """
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     from segway_gym.envs.registration import ENV_IDS
+    from segway_gym.envs.wrappers import as_env_kwargs, wrapper_class
 
     hp = config["hyperparams"]
+    wrappers = hp.get("env_wrapper")
+    env_kwargs = {**env_kwargs, **(hp.get("train_env_kwargs") or {})}
     try:
         if config["vec_env"] == "batched":
+            env_kwargs = {**env_kwargs, **as_env_kwargs(wrappers)}
             if config["env_id"] not in ENV_IDS:
                 raise ConfigError(f"--vec-env batched serves {', '.join(ENV_IDS)}; use dummy or subproc for "
                                   f"{config['env_id']}")
@@ -353,7 +365,7 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
             return VecMonitor(venv, filename=str(monitor))
         cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[config["vec_env"]]
         return sb3_make_vec_env(config["env_id"], n_envs=hp["n_envs"], seed=config["seed"], env_kwargs=env_kwargs,
-                                monitor_dir=str(monitor), vec_env_cls=cls)
+                                monitor_dir=str(monitor), vec_env_cls=cls, wrapper_class=wrapper_class(wrappers))
     except (TypeError, ValueError) as error:  # a bad env keyword argument, raised by the env itself
         if isinstance(error, ConfigError):
             raise
@@ -365,9 +377,7 @@ def build(config: dict, folder: RunFolder, segment: int, checkpoint: Path | None
     from stable_baselines3.common.vec_env import VecNormalize
 
     hp = config["hyperparams"]
-    # Training-only env settings (shaping, shorter episodes) on top of the task's; evaluation keeps the task's.
-    train_kwargs = {**task_kwargs(config), **(hp.get("train_env_kwargs") or {})}
-    venv = make_vec_env(config, train_kwargs, folder.monitor_target(segment, config["vec_env"] == "batched"))
+    venv = make_vec_env(config, task_kwargs(config), folder.monitor_target(segment, config["vec_env"] == "batched"))
     cls = algorithm_class(config["algo"])
     normalize = hp.get("normalize", False)
     try:

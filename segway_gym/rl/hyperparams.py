@@ -1,24 +1,32 @@
 """Hyperparameters as data: the YAML files keyed by env id, and their checks before anything runs.
 
-Hyperparameter files are YAML keyed by env id, as in RL Baselines3 Zoo::
+The packaged files are RL Baselines3 Zoo's own format, so that RL Zoo and
+train.py read the very same files::
 
     Segway-v0:
       n_timesteps: 2.0e+5
-      n_envs: 16
-      policy: MlpPolicy
-      normalize: true              # or a mapping of VecNormalize arguments
-      learning_rate: lin_3.0e-4    # lin_X: linear decay from X to 0
-      policy_kwargs:               # a mapping (no eval of strings)
-        net_arch: [64, 64]
-        activation_fn: tanh
+      n_envs: 8
+      policy: segway_gym.rl.symmetric.MirrorActorCriticPolicy   # an SB3 alias, or a class by dotted path
+      normalize: false             # true, or VecNormalize's arguments as a mapping or "dict(...)"
+      learning_rate: lin_1.0e-3    # lin_X: linear decay from X to 0
+      policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"   # RL Zoo's form, or a mapping
+      env_wrapper:                 # training-only shaping (segway_gym.envs.wrappers)
+        - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
+    train.py:                      # train.py's own settings, which RL Zoo does not read
+      Segway-v0:
+        eval_freq: 10000
 
-The keys of :data:`SCRIPT_KEYS` are train.py's own; every other key is passed to
-the SB3 algorithm's constructor, after the checks here have refused what SB3
-would only refuse with a traceback.
+RL Zoo ``eval``s its string forms; train.py parses them instead
+(:func:`parse_python_dict`: keyword literals, nested ``dict(...)``, and
+``nn.X`` for torch.nn classes). The keys of :data:`SCRIPT_KEYS` are train.py's
+own; every other key is passed to the SB3 algorithm's constructor, after the
+checks here have refused what SB3 would only refuse with a traceback.
 """
 
 from __future__ import annotations
 
+import ast
+import importlib
 import inspect
 import math
 import re
@@ -32,7 +40,10 @@ from segway_gym.rl.models import ALGORITHMS, algorithm_class
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
-               "train_env_kwargs")
+               "train_env_kwargs", "env_wrapper", "env_kwargs", "noise_type", "noise_std")
+SCRIPT_SECTION = "train.py"
+"""The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
+UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs")
 DEFAULTS = {"policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 1, "eval_freq": 10_000, "eval_episodes": 20,
             "checkpoint_freq": 50_000}
 """train.py's own settings where a hyperparameter file leaves them out."""
@@ -75,7 +86,66 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
     if not isinstance(data[env_id], dict):
         raise ConfigError(f"{path}: the hyperparameters for {env_id!r} must be a mapping, "
                           f"got {type(data[env_id]).__name__} {data[env_id]!r}")
-    return dict(data[env_id])
+    own = data.get(SCRIPT_SECTION) or {}
+    own = own.get(env_id) if isinstance(own, dict) else None
+    if own is not None and not isinstance(own, dict):
+        raise ConfigError(f"{path}: {SCRIPT_SECTION}: {env_id}: must be a mapping of train.py settings, got {own!r}")
+    return {**data[env_id], **(own or {})}
+
+
+def parse_python_dict(text: str, key: str) -> dict:
+    """RL Zoo's ``"dict(a=1, b=[2, 3], c=nn.Tanh)"`` as a dict, without eval: keyword arguments whose values are
+    literals, nested ``dict(...)``, lists, or dotted names such as ``nn.Tanh`` (kept as their text, and resolved
+    where a class is expected, so the parsed form is plain data that a run's config.yml can hold)."""
+    try:
+        tree = ast.parse(text.strip(), mode="eval").body
+        return _python_value(tree, key)
+    except (SyntaxError, ValueError) as error:
+        raise ConfigError(f"{key} {text!r}: not a dict(...) of literals ({error})") from None
+
+
+def _python_value(node, key):
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+        if any(keyword.arg is None for keyword in node.keywords):
+            raise ValueError("no **unpacking")
+        return {keyword.arg: _python_value(keyword.value, key) for keyword in node.keywords}
+    if isinstance(node, ast.Dict):
+        return {ast.literal_eval(k): _python_value(v, key) for k, v in zip(node.keys, node.values, strict=True)}
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return [_python_value(item, key) for item in node.elts]
+    if isinstance(node, (ast.Attribute, ast.Name)):
+        parts = []
+        while isinstance(node, ast.Attribute):
+            parts.append(node.attr)
+            node = node.value
+        if not isinstance(node, ast.Name):
+            raise ValueError("only dotted names")
+        if node.id in ("True", "False", "None"):
+            return ast.literal_eval(node.id)
+        return ".".join([node.id, *reversed(parts)])
+    return ast.literal_eval(node)
+
+
+def torch_class(reference: str, key: str):
+    """A torch.nn class from ``nn.X``, ``th.nn.X`` or ``torch.nn.X`` (RL Zoo's names), or a short name (tanh)."""
+    import torch
+
+    name = str(reference)
+    if name.lower() in ACTIVATIONS:
+        return getattr(torch.nn, ACTIVATIONS[name.lower()])
+    for prefix in ("nn.", "th.nn.", "torch.nn."):
+        if name.startswith(prefix) and hasattr(torch.nn, name[len(prefix):]):
+            return getattr(torch.nn, name[len(prefix):])
+    raise ConfigError(f"{key} {name!r}: expected one of {', '.join(ACTIVATIONS)} or nn.<Module>")
+
+
+def dotted_class(name: str, key: str):
+    """A class by its dotted path (RL Zoo's convention for custom policies, extractors and wrappers)."""
+    module, _, attribute = str(name).rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), attribute)
+    except (ImportError, AttributeError, ValueError):
+        raise ConfigError(f"{key} {name!r}: no such class") from None
 
 
 def parse_overrides(items: list[str], what: str = "--set") -> dict[str, Any]:
@@ -95,15 +165,28 @@ def parse_overrides(items: list[str], what: str = "--set") -> dict[str, Any]:
 def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     """The hyperparameters with train.py's defaults filled in and every value checked (ConfigError)."""
     hp = {**DEFAULTS, **hyperparams}
+    for key in UNSUPPORTED_ZOO_KEYS:
+        if key in hp:
+            raise ConfigError(f"{key}: an RL Zoo setting that train.py does not support; use rl_zoo3.train for it")
+    for key in ("policy_kwargs", "normalize", "replay_buffer_kwargs"):
+        if isinstance(hp.get(key), str):
+            hp[key] = parse_python_dict(hp[key], key)
     for key in POSITIVE_INTS:
         if key in hp:
             hp[key] = positive_int(key, hp[key])
     for key in SCHEDULES:
         if key in hp:
             schedule(key, hp[key])
-    for key in ("policy_kwargs", "train_env_kwargs"):
+    for key in ("policy_kwargs", "train_env_kwargs", "env_kwargs"):
         if hp.get(key) is not None and not isinstance(hp[key], dict):
             raise ConfigError(f"{key} must be a mapping of arguments, got {hp[key]!r}")
+    if "env_wrapper" in hp:
+        from segway_gym.envs.wrappers import as_env_kwargs
+
+        try:
+            as_env_kwargs(hp["env_wrapper"])
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
     normalize = hp.get("normalize", False)
     if not isinstance(normalize, (bool, dict)):
         raise ConfigError(f"normalize must be true, false or a mapping of VecNormalize arguments, got {normalize!r}")
@@ -146,32 +229,29 @@ class _Linear:
 
 def algorithm_kwargs(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     """Constructor arguments for SB3 from the checked hyperparameters (schedules and policy_kwargs built)."""
-    import torch
-
     kwargs = {k: v for k, v in hyperparams.items() if k not in SCRIPT_KEYS}
     for key in SCHEDULES:
         if key in kwargs:
             kwargs[key] = schedule(key, kwargs[key])
     policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
     if "activation_fn" in policy_kwargs:
-        name = str(policy_kwargs["activation_fn"]).lower()
-        if name not in ACTIVATIONS:
-            raise ConfigError(f"policy_kwargs.activation_fn {name!r}: use one of {', '.join(ACTIVATIONS)}")
-        policy_kwargs["activation_fn"] = getattr(torch.nn, ACTIVATIONS[name])
+        policy_kwargs["activation_fn"] = torch_class(policy_kwargs["activation_fn"], "policy_kwargs.activation_fn")
     if "features_extractor_class" in policy_kwargs:
         from segway_gym.rl.symmetric import FEATURES_EXTRACTORS
 
         name = policy_kwargs["features_extractor_class"]
-        if name not in FEATURES_EXTRACTORS:
-            raise ConfigError(f"policy_kwargs.features_extractor_class {name!r}: use one of "
-                              f"{', '.join(FEATURES_EXTRACTORS)}")
-        policy_kwargs["features_extractor_class"] = FEATURES_EXTRACTORS[name]
+        if name in FEATURES_EXTRACTORS:
+            policy_kwargs["features_extractor_class"] = FEATURES_EXTRACTORS[name]
+        else:
+            policy_kwargs["features_extractor_class"] = dotted_class(name, "policy_kwargs.features_extractor_class")
     if policy_kwargs:
         kwargs["policy_kwargs"] = policy_kwargs
     if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
     if "action_noise" in kwargs:
         kwargs["action_noise"] = _action_noise(kwargs["action_noise"])
+    if "noise_type" in hyperparams:  # RL Zoo's spelling of the same
+        kwargs["action_noise"] = _action_noise(f"{hyperparams['noise_type']}_{hyperparams.get('noise_std', 0.1)}")
     accepted = set(inspect.signature(algorithm_class(algo).__init__).parameters)
     unknown = sorted(set(kwargs) - accepted)
     if unknown:
@@ -192,9 +272,20 @@ def _action_noise(spec):
 
 
 def resolve_policy(name: str, algo: str, normalize) -> Any:
-    """The ``policy`` a hyperparameter file names: one of SB3's MLP policies for ``algo``, or a mirror one."""
+    """The ``policy`` a hyperparameter file names: one of SB3's MLP policies for ``algo``, a mirror one by its
+    short name, or a policy class by its dotted path (as RL Zoo takes it)."""
+    from stable_baselines3.common.policies import BasePolicy
+
     from segway_gym.rl.symmetric import POLICIES
 
+    by_path = {f"{cls.__module__}.{cls.__qualname__}": short for short, (cls, _) in POLICIES.items()}
+    if name in by_path:
+        name = by_path[name]
+    elif "." in name:
+        policy_class = dotted_class(name, "policy")
+        if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
+            raise ConfigError(f"policy {name!r} is not an SB3 policy class")
+        return policy_class
     if name in POLICIES:
         policy_class, algos = POLICIES[name]
         if algo not in algos:

@@ -88,6 +88,18 @@ class MirrorSACPolicy(SACPolicy):
         return actor
 
 
+class ScaledMirrorSACPolicy(MirrorSACPolicy):
+    """:class:`MirrorSACPolicy` that reads its observations through :class:`ScaledObservation` by default.
+
+    RL Baselines3 Zoo evaluates ``policy_kwargs`` strings where only ``nn`` and
+    ``th`` are names, so a hyperparameter file cannot name the extractor there;
+    this class names it, and ``features_extractor_kwargs=dict(scale=[...])`` sets the scale.
+    """
+
+    def __init__(self, *args, features_extractor_class=ScaledObservation, **kwargs):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
 class MirrorTD3Policy(TD3Policy):
     """TD3 ``MlpPolicy`` whose actor (tanh-squashed) is odd in the observation."""
 
@@ -101,6 +113,7 @@ class MirrorTD3Policy(TD3Policy):
 POLICIES = {
     "MirrorMlpPolicy": (MirrorActorCriticPolicy, ("ppo", "a2c")),
     "MirrorSACPolicy": (MirrorSACPolicy, ("sac",)),
+    "ScaledMirrorSACPolicy": (ScaledMirrorSACPolicy, ("sac",)),
     "MirrorTD3Policy": (MirrorTD3Policy, ("td3",)),
 }
 """Policy names a hyperparameter file may use, with the algorithms each serves."""

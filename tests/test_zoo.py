@@ -1,0 +1,170 @@
+"""The packaged hyperparameter files as RL Baselines3 Zoo configs: parsing, wrappers, and RL Zoo itself."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import segway_gym  # noqa: F401  (registers the envs)
+from segway_gym.envs.wrappers import ShapedReward, as_env_kwargs, wrapper_class
+from segway_gym.rl.hyperparams import (
+    HYPERPARAMS_DIR,
+    SCRIPT_SECTION,
+    ConfigError,
+    algorithm_kwargs,
+    complete,
+    load_hyperparams,
+    parse_python_dict,
+    resolve_policy,
+)
+from segway_gym.rl.models import ALGORITHMS, algorithm_class
+
+ROOT = Path(__file__).resolve().parent.parent
+FILES = sorted(HYPERPARAMS_DIR.glob("*.yml"))
+# What RL Zoo's ExperimentManager takes out of an env's entry before the rest goes to the algorithm.
+ZOO_KEYS = {"n_timesteps", "n_envs", "policy", "normalize", "env_wrapper", "env_kwargs", "noise_type", "noise_std",
+            "frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs"}
+
+
+def test_every_algorithm_has_a_packaged_file():
+    assert {path.stem for path in FILES} == set(ALGORITHMS)
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+def test_packaged_files_hold_only_what_rl_zoo_passes_on(path):
+    """RL Zoo hands every key it does not know to the algorithm: each must be a constructor argument."""
+    data = yaml.safe_load(path.read_text())
+    accepted = set(__import__("inspect").signature(algorithm_class(path.stem).__init__).parameters)
+    for env_id, hyperparams in data.items():
+        if env_id == SCRIPT_SECTION:
+            continue
+        assert env_id in gym.registry
+        assert set(hyperparams) - ZOO_KEYS <= accepted, path
+        for key in ("policy_kwargs", "normalize"):  # RL Zoo evals strings and takes mappings as they are
+            assert isinstance(hyperparams.get(key, {}), (str, dict, bool)), key
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+def test_train_py_reads_policy_kwargs_as_rl_zoo_evaluates_them(path):
+    raw = yaml.safe_load(path.read_text())["Segway-v0"]
+    hp = complete(load_hyperparams(path.stem, "Segway-v0"), path.stem)
+    ours = algorithm_kwargs(hp, path.stem).get("policy_kwargs", {})
+    if isinstance(raw.get("policy_kwargs"), str):  # our own file: evaluating it is what RL Zoo does
+        zoo = eval(raw["policy_kwargs"], {"nn": torch.nn, "th": torch, "dict": dict})  # noqa: S307
+        assert ours == zoo
+    policy = resolve_policy(hp["policy"], path.stem, hp.get("normalize"))
+    if "." in raw["policy"]:  # a class by dotted path: the very class RL Zoo imports
+        module, _, name = raw["policy"].rpartition(".")
+        assert policy is getattr(__import__(module, fromlist=[name]), name)
+
+
+def test_train_py_section_is_merged_and_hidden_from_rl_zoo():
+    assert load_hyperparams("sac", "Segway-v0")["eval_freq"] == 2000
+    assert "eval_freq" not in yaml.safe_load((HYPERPARAMS_DIR / "sac.yml").read_text())["Segway-v0"]
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("dict(net_arch=[64, 64], activation_fn=nn.Tanh)", {"net_arch": [64, 64], "activation_fn": "nn.Tanh"}),
+    ("dict(a=dict(b=(1, 2)), c={'d': None}, e=True, f=-1e-3)",
+     {"a": {"b": [1, 2]}, "c": {"d": None}, "e": True, "f": -1e-3}),
+    ("dict()", {}),
+])
+def test_parse_python_dict(text, expected):
+    assert parse_python_dict(text, "policy_kwargs") == expected
+
+
+@pytest.mark.parametrize("text", [
+    "__import__('os').system('touch /tmp/segway_gym_pwned')",
+    "dict(a=__import__('os').system('touch /tmp/segway_gym_pwned'))",
+    "dict(a=open('/etc/passwd').read())",
+    "dict(a=(lambda: 1)())",
+    "dict(**{'a': 1})",
+    "dict(a=nn.Tanh())",
+    "dict(a=[x for x in range(3)])",
+    "dict(a=1",
+])
+def test_parse_python_dict_runs_no_code(text):
+    with pytest.raises(ConfigError, match="policy_kwargs"):
+        parse_python_dict(text, "policy_kwargs")
+    assert not Path("/tmp/segway_gym_pwned").exists()
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("policy_kwargs:dict(activation_fn=nn.NoSuchThing)", "activation_fn"),
+    ("policy_kwargs:dict(net_arch=[8], activation_fn=os.system)", "activation_fn"),
+    ("policy:os.path.join", "not an SB3 policy"),
+    ("policy:segway_gym.rl.symmetric.NoSuchPolicy", "no such class"),
+    ("env_wrapper:[gymnasium.wrappers.ClipReward]", "batched env equals only"),
+    ("env_wrapper:[{segway_gym.envs.wrappers.ShapedReward: {mass: 2}}]", "unexpected weight"),
+    ("frame_stack:4", "does not support"),
+])
+def test_bad_zoo_settings_are_refused_in_one_line(override, message):
+    key, _, value = override.partition(":")
+    with pytest.raises(ConfigError, match=message) as error:
+        hp = complete({**load_hyperparams("ppo", "Segway-v0"), key: yaml.safe_load(value)}, "ppo")
+        resolve_policy(hp["policy"], "ppo", hp.get("normalize"))
+        algorithm_kwargs(hp, "ppo")
+    assert "\n" not in str(error.value)
+
+
+def test_a_mirror_policy_by_dotted_path_still_refuses_vecnormalize():
+    with pytest.raises(ConfigError, match="VecNormalize"):
+        complete({**load_hyperparams("ppo", "Segway-v0"), "normalize": True}, "ppo")
+
+
+@pytest.mark.parametrize("env_id", ["Segway-v0", "SegwayRobust-v0"])
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_wrappers_equal_the_env_arguments_train_py_gives_the_batch(algo, env_id):
+    """RL Zoo wraps each env; train.py's batched env takes the arguments instead: the same episodes."""
+    entries = load_hyperparams(algo, "Segway-v0")["env_wrapper"]
+    wrapped = wrapper_class(entries)(gym.make(env_id))
+    direct = gym.make(env_id, **as_env_kwargs(entries))
+    actions = np.random.default_rng(1).uniform(-0.3, 0.3, (600, 1)).astype(np.float32)
+    wrapped.reset(seed=4), direct.reset(seed=4)
+    episodes = 0
+    for action in actions:
+        a, b = wrapped.step(action), direct.step(action)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:4] == b[1:4]
+        if a[2] or a[3]:
+            episodes += 1
+            np.testing.assert_array_equal(wrapped.reset()[0], direct.reset()[0])
+    assert episodes >= 2
+
+
+def test_shaped_reward_refuses_unknown_weights():
+    with pytest.raises(TypeError, match="mass"):
+        ShapedReward(gym.make("Segway-v0"), mass=2.0)
+
+
+def test_env_kwargs_of_a_file_are_the_runs_task(tmp_path):
+    from segway_gym.rl.experiment import new_config, task_kwargs
+
+    path = tmp_path / "ppo.yml"
+    path.write_text(yaml.safe_dump({"Segway-v0": {**load_hyperparams("ppo", "Segway-v0"),
+                                                  "env_kwargs": {"tilt_limit": 0.4}}}))
+    config = new_config("ppo", None, ["dt:0.02"], 0, "batched", "cpu", 1, path, [])
+    assert config["env_kwargs"] == {"tilt_limit": 0.4, "dt": 0.02}
+    assert task_kwargs(config)["tilt_limit"] == 0.4
+    assert "env_kwargs" not in config["hyperparams"]
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_rl_zoo_trains_with_the_packaged_file(algo, tmp_path):
+    pytest.importorskip("rl_zoo3")
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "Segway-v0", "--gym-packages",
+               "segway_gym", "-conf", str(HYPERPARAMS_DIR / f"{algo}.yml"), "-n", "600", "--eval-freq", "-1",
+               "-f", str(tmp_path), "--seed", "1", "--log-interval", "-1"]
+    if algo == "sac":
+        command += ["--hyperparams", "learning_starts:100"]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=240,
+                            env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "SDL_VIDEODRIVER": "dummy"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    run = tmp_path / algo / "Segway-v0_1"
+    assert (run / "Segway-v0.zip").is_file()
+    assert (run / "Segway-v0" / "config.yml").is_file()
