@@ -11,21 +11,23 @@ Importing this package registers ``Segway-v0`` (the perfect machine) and
 1
 
 The physics, its symbols and every force added to the model are explained in
-``docs/physics.md``.
+``docs/physics.md``. Trained agents ship with it (:mod:`segway_gym.pretrained`).
 """
 
+from segway_gym import pretrained
 from segway_gym.envs.registration import ENV_IDS, ROBUST_DEFAULTS, register_envs
 from segway_gym.envs.reward import RewardWeights
 from segway_gym.envs.segway import SegwayEnv
 from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
 from segway_gym.envs.vector import SegwayVectorEnv
-from segway_gym.envs.wrappers import ShapedReward
+from segway_gym.envs.wrappers import ShapedReward, ShorterEpisodes
+from segway_gym.export import ExportedPolicy
 from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
 from segway_gym.sim.params import SegwayParams
 
 __version__ = "0.2.0"
 __all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "SegwayTask", "RewardWeights", "ShapedReward",
-           "MachineRandomization", "SensorModel", "ActuatorModel", "PushModel", "ENV_IDS", "ROBUST_DEFAULTS",
-           "MAX_EPISODE_STEPS", "__version__"]
+           "ShorterEpisodes", "ExportedPolicy", "MachineRandomization", "SensorModel", "ActuatorModel", "PushModel",
+           "ENV_IDS", "ROBUST_DEFAULTS", "MAX_EPISODE_STEPS", "pretrained", "__version__"]
 
 register_envs()

@@ -56,7 +56,8 @@ def test_env_wrapper_shapes_training_only(ppo_run):
     out, _ = ppo_run
     config = yaml.safe_load((out / "config.yml").read_text())
     assert config["env_kwargs"] == {}  # evaluation: Segway-v0 itself
-    assert {"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 250}} in config["hyperparams"]["env_wrapper"]
+    shorter = {"segway_gym.envs.wrappers.ShorterEpisodes": {"max_episode_steps": 250}}
+    assert shorter in config["hyperparams"]["env_wrapper"]
     monitor = next((out / "monitor").glob("*.csv")).read_text().splitlines()
     lengths = [int(float(line.split(",")[1])) for line in monitor[2:]]
     assert lengths and max(lengths) <= 250

@@ -10,8 +10,8 @@ import pytest
 import torch
 import yaml
 
-import segway_gym  # noqa: F401  (registers the envs)
-from segway_gym.envs.wrappers import ShapedReward, as_env_kwargs, wrapper_class
+import segway_gym
+from segway_gym.envs.wrappers import ShapedReward, ShorterEpisodes, as_env_kwargs, wrapper_class
 from segway_gym.rl.hyperparams import (
     HYPERPARAMS_DIR,
     SCRIPT_SECTION,
@@ -137,6 +137,35 @@ def test_the_wrappers_equal_the_env_arguments_train_py_gives_the_batch(algo, env
     assert episodes >= 2
 
 
+def test_sb3_evaluation_sees_the_shorter_episodes_end():
+    """SB3 puts its Monitor inside the env_wrapper entries: a balancing policy's episodes must still end there
+    (a TimeLimit outside the Monitor made RL Zoo's evaluation wait forever)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from segway_gym.control.baselines import baseline
+
+    lqr = baseline("lqr", {})
+
+    class LQRModel:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return lqr(obs), None
+
+    venv = make_vec_env("Segway-v0", n_envs=2, seed=0,
+                        wrapper_class=wrapper_class(load_hyperparams("ppo", "Segway-v0")["env_wrapper"]))
+    _, lengths = evaluate_policy(LQRModel(), venv, n_eval_episodes=4, return_episode_rewards=True, warn=False)
+    assert lengths == [250] * 4
+
+
+def test_shorter_episodes_refuses_what_it_cannot_do():
+    with pytest.raises(ValueError, match="longer than the env's 1000"):
+        ShorterEpisodes(gym.make("Segway-v0"), max_episode_steps=2000)
+    with pytest.raises(ValueError, match="no TimeLimit"):
+        ShorterEpisodes(segway_gym.SegwayEnv(), max_episode_steps=10)
+    with pytest.raises(ValueError, match="positive integer"):
+        ShorterEpisodes(gym.make("Segway-v0"), max_episode_steps=2.5)
+
+
 def test_shaped_reward_refuses_unknown_weights():
     with pytest.raises(TypeError, match="mass"):
         ShapedReward(gym.make("Segway-v0"), mass=2.0)
@@ -158,8 +187,8 @@ def test_env_kwargs_of_a_file_are_the_runs_task(tmp_path):
 def test_rl_zoo_trains_with_the_packaged_file(algo, tmp_path):
     pytest.importorskip("rl_zoo3")
     command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "Segway-v0", "--gym-packages",
-               "segway_gym", "-conf", str(HYPERPARAMS_DIR / f"{algo}.yml"), "-n", "600", "--eval-freq", "-1",
-               "-f", str(tmp_path), "--seed", "1", "--log-interval", "-1"]
+               "segway_gym", "-conf", str(HYPERPARAMS_DIR / f"{algo}.yml"), "-n", "600",
+               "-f", str(tmp_path), "--seed", "1", "--log-interval", "-1", "--eval-freq", "300", "--eval-episodes", "2"]
     if algo == "sac":
         command += ["--hyperparams", "learning_starts:100"]
     result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=240,

@@ -2,14 +2,18 @@
 
     python evaluate.py lqr pid zero random --episodes 100 --seed 0 --out results/
     python evaluate.py runs/ppo/best_model.zip lqr --out results/
+    python evaluate.py pretrained:ppo pretrained:sac lqr
+    python evaluate.py policy.onnx policy.npz lqr
     python evaluate.py lqr lqr_delay pid --env SegwayRobust-v0
     python evaluate.py lqr lqr_delay pid --suite robust --out results/robust/
 
-A POLICY is ``lqr``, ``lqr_delay``, ``pid``, ``zero``, ``random`` or the path
-of an SB3 model ``.zip`` written by train.py (its algorithm comes from the run
-folder's config.yml or --algo; its VecNormalize statistics are applied when
-the folder has them). SB3 .zip files are pickles: loading an untrusted one can
-run code.
+A POLICY is ``lqr``, ``lqr_delay``, ``pid``, ``zero``, ``random``; the path
+of an SB3 model ``.zip`` written by train.py or RL Zoo (its algorithm comes from
+the run folder's config.yml or --algo; its VecNormalize statistics are applied
+when the folder has them); an exported policy ``.npz`` or ``.onnx`` (export.py);
+or a shipped agent, ``pretrained:ppo`` or ``pretrained:SegwayRobust-v0/ppo``.
+SB3 .zip files are pickles: loading an untrusted one can run code; exported
+policies cannot.
 
 --env picks the registered env (default: the models' own run, else Segway-v0);
 --env-kwargs go on top of its arguments. With --out DIR it writes results.json,
@@ -34,6 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
+from segway_gym.export import LOADABLE
+from segway_gym.pretrained import PREFIX
+
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
 
 
@@ -57,11 +64,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def policy_name(spec: str, taken: set[str]) -> str:
-    name = Path(spec).stem if spec.endswith(".zip") else spec
+    if spec.startswith(PREFIX):
+        name = spec.replace(":", "-").replace("/", "-")
+    else:
+        name = Path(spec).stem if Path(spec).suffix in (".zip", *LOADABLE) else spec
     base, n = name, 2
     while name in taken:
         name, n = f"{base}_{n}", n + 1
     return name
+
+
+def is_policy_file(spec: str) -> bool:
+    """Whether a POLICY argument names a model or policy file (or a shipped agent) rather than a baseline."""
+    return spec.startswith(PREFIX) or Path(spec).suffix in (".zip", *LOADABLE) or os.sep in spec
+
+
+def load_exported(spec: str, env_id: str | None):
+    """(policy, its env id, its env kwargs) of an exported .npz/.onnx file or a shipped agent."""
+    from segway_gym import export, pretrained
+
+    if spec.startswith(PREFIX):
+        policy = pretrained.load(*pretrained.parse(spec, env_id))
+    else:
+        policy = export.load_policy(spec)
+    meta = getattr(policy, "metadata", {}) or {}
+    return policy, meta.get("env_id"), dict(meta.get("env_kwargs") or {})
 
 
 def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed: int, env_id: str | None = None):
@@ -70,20 +97,23 @@ def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed:
     from segway_gym.envs import registration
     from segway_gym.rl import models
 
-    model_specs = [s for s in specs if s.endswith(".zip") or os.sep in s]
+    file_specs = [s for s in specs if is_policy_file(s)]
     for spec in specs:
-        if spec not in baselines.BASELINES and spec not in model_specs:
+        if spec not in baselines.BASELINES and spec not in file_specs:
             raise baselines.unknown_policy(spec)
-    for spec in model_specs:
-        models.check_model_file(spec)
-    saved = {}
-    if model_specs:
-        # Models are scored on the task they were trained on, unless the command line says otherwise; models
-        # of different tasks cannot share one table.
-        tasks = {}
-        for spec in model_specs:
+    exported = {}  # exported policies are loaded once: they carry their own task
+    tasks = {}
+    for spec in file_specs:
+        if spec.startswith(PREFIX) or Path(spec).suffix in LOADABLE:
+            exported[spec], run_env_id, kwargs = load_exported(spec, env_id)
+        else:
+            models.check_model_file(spec)
             _, run_env_id, kwargs = models.model_settings(Path(spec), algo)
-            tasks.setdefault((run_env_id or env_id, repr(sorted(kwargs.items()))), (spec, run_env_id, kwargs))
+        # Policies are scored on the task they were trained on, unless the command line says otherwise; policies
+        # of different tasks cannot share one table.
+        tasks.setdefault((run_env_id or env_id, repr(sorted(kwargs.items()))), (spec, run_env_id, kwargs))
+    saved = {}
+    if tasks:
         if len(tasks) > 1 and env_id is None and not cli_kwargs:
             (first, *_), (second, *_) = list(tasks.values())[:2]
             raise baselines.PolicyError(f"{first} and {second} were trained on different tasks and cannot share one "
@@ -94,11 +124,17 @@ def resolve_policies(specs: list[str], cli_kwargs: dict, algo: str | None, seed:
     env_kwargs = registration.env_kwargs(env_id, {**saved, **cli_kwargs})
     from segway_gym.envs.task import SegwayTask
 
-    SegwayTask.from_kwargs(**env_kwargs)  # validate once, before anything runs
+    task = SegwayTask.from_kwargs(**env_kwargs)  # validate once, before anything runs
     resolved, model_names = {}, set()
     for spec in specs:
         name = policy_name(spec, set(resolved))
-        if spec in model_specs:
+        if spec in exported:
+            size, env_size = exported[spec].observation_size, task.observation_space().shape[0]
+            if not 4 <= size <= env_size:
+                raise baselines.PolicyError(f"{spec}: the policy observes {size} values, the env gives {env_size}")
+            resolved[name] = exported[spec]
+            model_names.add(name)
+        elif spec in file_specs:
             resolved[name] = models.load_model(spec, env_kwargs, algo)
             model_names.add(name)
         else:

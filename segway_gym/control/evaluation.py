@@ -144,6 +144,16 @@ def add_lqr_ratios(metrics: dict[str, float], lqr_metrics: dict[str, float]) -> 
     }
 
 
+def score_against_lqr(policy: Policy, env_kwargs: dict, episodes: int, seed: int) -> dict[str, float]:
+    """:func:`summarize` of ``policy`` on ``episodes`` starts drawn from ``seed``, with its ratios to LQR on the
+    same starts (:func:`add_lqr_ratios`)."""
+    from segway_gym.control.baselines import baseline
+
+    starts = start_states(env_kwargs, episodes, seed)
+    lqr = summarize(rollout(baseline("lqr", env_kwargs), env_kwargs, starts, seed=seed))
+    return add_lqr_ratios(summarize(rollout(policy, env_kwargs, starts, seed=seed)), lqr)
+
+
 def region_of_attraction(policy: Policy, env_kwargs: dict, tilts: np.ndarray, tilt_rates: np.ndarray,
                          max_steps: int = MAX_EPISODE_STEPS, seed: int = 0) -> np.ndarray:
     """Success (bool, shape (len(tilt_rates), len(tilts))) from each (phi0, phi_dot0), x = x_dot = 0.

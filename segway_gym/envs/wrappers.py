@@ -1,12 +1,12 @@
-"""Gymnasium wrappers for training: reward shaping that RL Baselines3 Zoo can apply from a hyperparameter file.
+"""Gymnasium wrappers for training: shaping that RL Baselines3 Zoo can apply from a hyperparameter file.
 
 The packaged hyperparameter files shape the training reward with
-:class:`ShapedReward` and shorten its episodes with Gymnasium's ``TimeLimit``,
+:class:`ShapedReward` and shorten its episodes with :class:`ShorterEpisodes`,
 both as RL Zoo's ``env_wrapper`` entries::
 
     env_wrapper:
-      - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
       - segway_gym.envs.wrappers.ShapedReward: {position_weight: 1.0, velocity_weight: 1.0}
+      - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
 
 train.py reads the same entries and gives its batched env the same task:
 :func:`as_env_kwargs` turns each into the env arguments it equals.
@@ -56,14 +56,48 @@ class ShapedReward(gym.Wrapper):
         return obs, reward_from_cost(total_cost(terms), self.weights), terminated, truncated, info
 
 
-WRAPPERS = {"gymnasium.wrappers.TimeLimit": "TimeLimit", "segway_gym.envs.wrappers.ShapedReward": "ShapedReward"}
+class ShorterEpisodes(gym.Wrapper):
+    """Episodes cut at ``max_episode_steps`` by the env's own ``TimeLimit``, which this shortens.
+
+    SB3 (and so RL Zoo) puts its ``Monitor`` around the env that ``gym.make``
+    returns and the ``env_wrapper`` entries around the Monitor. A second
+    ``TimeLimit`` there would end episodes the Monitor never sees: SB3's
+    ``evaluate_policy`` then waits forever for an episode that balances to end.
+    Shortening the limit inside keeps the Monitor's episodes the real ones.
+
+    >>> import gymnasium as gym, segway_gym
+    >>> env = ShorterEpisodes(gym.make("Segway-v0"), max_episode_steps=3)
+    >>> _ = env.reset(seed=0)
+    >>> [env.step([0.0])[3] for _ in range(3)]
+    [False, False, True]
+    """
+
+    def __init__(self, env: gym.Env, max_episode_steps: int):
+        super().__init__(env)
+        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1:
+            raise ValueError(f"ShorterEpisodes: max_episode_steps must be a positive integer, "
+                             f"got {max_episode_steps!r}")
+        inner = env
+        while not isinstance(inner, gym.wrappers.TimeLimit):
+            if not isinstance(inner, gym.Wrapper):
+                raise ValueError("ShorterEpisodes: the env has no TimeLimit to shorten (make it with gym.make)")
+            inner = inner.env
+        if max_episode_steps > inner._max_episode_steps:
+            raise ValueError(f"ShorterEpisodes: max_episode_steps {max_episode_steps} is longer than the env's "
+                             f"{inner._max_episode_steps}; pass max_episode_steps to gym.make instead")
+        inner._max_episode_steps = max_episode_steps  # TimeLimit reads it at every step
+        self.max_episode_steps = max_episode_steps
+
+
+WRAPPERS = {"segway_gym.envs.wrappers.ShapedReward": "ShapedReward",
+            "segway_gym.envs.wrappers.ShorterEpisodes": "ShorterEpisodes"}
 """The env_wrapper entries that train.py's batched env knows how to equal."""
 
 
 def as_env_kwargs(entries: Any) -> dict[str, Any]:
     """The env (and batch) keyword arguments that RL Zoo ``env_wrapper`` entries amount to.
 
-    ``TimeLimit(max_episode_steps=n)`` is ``max_episode_steps=n``, ``ShapedReward(**weights)`` the weights.
+    ``ShorterEpisodes(max_episode_steps=n)`` is ``max_episode_steps=n``, ``ShapedReward(**weights)`` the weights.
     Raises ValueError for an entry the batched env cannot equal (it runs no per-env wrappers).
     """
     if entries is None:
@@ -78,7 +112,7 @@ def as_env_kwargs(entries: Any) -> dict[str, Any]:
                              f"use --vec-env dummy or subproc for other wrappers")
         if not isinstance(arguments, dict):
             raise ValueError(f"env_wrapper {name}: its arguments must be a mapping, got {arguments!r}")
-        if WRAPPERS[name] == "TimeLimit":
+        if WRAPPERS[name] == "ShorterEpisodes":
             if set(arguments) != {"max_episode_steps"}:
                 raise ValueError(f"env_wrapper {name}: expected only max_episode_steps, got {arguments!r}")
             kwargs["max_episode_steps"] = arguments["max_episode_steps"]

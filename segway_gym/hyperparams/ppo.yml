@@ -13,8 +13,8 @@ Segway-v0:
   # these weights costs 1.07x the default LQR on the default cost); 2.5 s episodes, with
   # bootstrapping at the time limit, give four times the starts per step.
   env_wrapper:
-    - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
     - segway_gym.envs.wrappers.ShapedReward: {position_weight: 1.0, velocity_weight: 1.0}
+    - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
   n_steps: 256
   batch_size: 256
   n_epochs: 10

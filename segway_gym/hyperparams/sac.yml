@@ -13,8 +13,8 @@ Segway-v0:
   # Training-only reward shaping; evaluation keeps Segway-v0's own cost. With these weights
   # the gamma=0.99 LQR optimum costs 1.07x the default LQR on the default cost (1.41x unshaped).
   env_wrapper:
-    - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
     - segway_gym.envs.wrappers.ShapedReward: {position_weight: 3.0, velocity_weight: 3.0}
+    - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
   learning_rate: 1.0e-3
   buffer_size: 100000
   batch_size: 256

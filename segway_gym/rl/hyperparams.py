@@ -11,7 +11,7 @@ train.py read the very same files::
       learning_rate: lin_1.0e-3    # lin_X: linear decay from X to 0
       policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"   # RL Zoo's form, or a mapping
       env_wrapper:                 # training-only shaping (segway_gym.envs.wrappers)
-        - gymnasium.wrappers.TimeLimit: {max_episode_steps: 250}
+        - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
     train.py:                      # train.py's own settings, which RL Zoo does not read
       Segway-v0:
         eval_freq: 10000

@@ -1,7 +1,8 @@
-"""Loading SB3 models written by train.py as batch policies, with their VecNormalize statistics.
+"""Loading SB3 models written by train.py or RL Baselines3 Zoo as batch policies, with their VecNormalize statistics.
 
 A model's algorithm comes from its run folder's ``config.yml`` (or ``algo=``),
-its VecNormalize statistics from the same folder when there are any.
+its VecNormalize statistics from the same folder when there are any
+(:mod:`segway_gym.rl.runs` knows both layouts).
 
 SB3 ``.zip`` files hold pickled Python objects: loading an untrusted one can run
 arbitrary code. Load only models you trust.
@@ -80,6 +81,10 @@ def normalises_observations(path: Path) -> bool:
     run_dir = runs.find_run_dir(path)
     config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
     normalize = (config.get("hyperparams") or {}).get("normalize", False)
+    if isinstance(normalize, str):  # RL Zoo's "dict(norm_obs=..., ...)"
+        from segway_gym.rl.hyperparams import parse_python_dict
+
+        normalize = parse_python_dict(normalize, "normalize")
     return bool(normalize.get("norm_obs", True) if isinstance(normalize, dict) else normalize)
 
 
@@ -101,7 +106,7 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None) -> S
     path = check_model_file(path)
     algo, _, _ = model_settings(path, algo)
     cls = algorithm_class(algo)
-    stats = runs.vecnormalize_path(path)
+    stats = runs.vecnormalize_for(path)
     if normalises_observations(path) and not stats.is_file():
         raise PolicyError(f"{path}: its run normalises observations, but {stats.name} is missing beside it; "
                           f"without it the model would see raw observations")

@@ -10,6 +10,13 @@
                                      (every checkpoint_freq), each with _vecnormalize.pkl, _replay_buffer.pkl
     RUN/monitor/                     SB3 monitor CSVs: monitor.csv, then one more per resumed segment
     RUN/tensorboard/
+
+RL Baselines3 Zoo's run folders are read too (``logs/<algo>/<env_id>_<n>/``): the
+models ``<env_id>.zip`` and ``best_model.zip`` beside ``<env_id>/``, which holds
+``config.yml`` (the hyperparameters), ``args.yml`` (the command line) and
+``vecnormalize.pkl``. Their config is read into this module's form by
+:func:`load_config`, with a YAML loader that builds RL Zoo's OrderedDicts and
+nothing else.
 """
 
 from __future__ import annotations
@@ -64,25 +71,63 @@ def checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
     return [(steps, path) for steps, _, path in sorted(found, reverse=True)]
 
 
+ZOO_ARGS = "args.yml"
+"""RL Zoo's record of its command line, beside its config.yml in ``<run>/<env_id>/``."""
+
+
 def find_run_dir(model_path: Path) -> Path | None:
-    """The run folder a model belongs to: its own folder, or the one above for a checkpoint."""
+    """The folder of the config a model belongs to: its own folder, the one above for a checkpoint, or the
+    ``<env_id>/`` folder beside a model of an RL Zoo run."""
     model_path = Path(model_path)
     for folder in (model_path.parent, model_path.parent.parent):
-        if (folder / CONFIG).is_file():
+        if (folder / CONFIG).is_file() and not (folder / ZOO_ARGS).is_file():
             return folder
-    return None
+    zoo = sorted(child for child in model_path.parent.glob(f"*/{ZOO_ARGS}") if (child.parent / CONFIG).is_file())
+    return zoo[0].parent if len(zoo) == 1 else None
+
+
+def vecnormalize_for(model_path: Path) -> Path:
+    """The VecNormalize statistics a model is to be scored with: beside it (:func:`vecnormalize_path`), or, in an
+    RL Zoo run, the run's one ``<env_id>/vecnormalize.pkl``."""
+    run_dir = find_run_dir(model_path)
+    if run_dir is not None and (run_dir / ZOO_ARGS).is_file():
+        return run_dir / VECNORMALIZE
+    return vecnormalize_path(model_path)
+
+
+def _read_yaml(path: Path):
+    import yaml
+
+    class ZooLoader(yaml.SafeLoader):
+        """SafeLoader that also reads RL Zoo's ``!!python/object/apply:collections.OrderedDict`` as a dict."""
+
+    def ordered_dict(loader, node):
+        (pairs,) = loader.construct_sequence(node, deep=True)
+        return {key: value for key, value in pairs}
+
+    ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered_dict)
+    try:
+        with open(path) as handle:
+            return yaml.load(handle, Loader=ZooLoader)  # noqa: S506 (a SafeLoader with one more plain-data tag)
+    except (OSError, yaml.YAMLError, ValueError, TypeError):
+        return None
 
 
 def load_config(run_dir: Path) -> dict | None:
-    """The run's saved config, or None where the folder has none (see experiment.read_config for checks)."""
-    import yaml
+    """The run's saved config, or None where the folder has none (see experiment.read_config for checks).
 
-    path = Path(run_dir) / CONFIG
-    if not path.is_file():
+    An RL Zoo run's config comes back in train.py's form: ``algo`` and ``env_id`` from its args.yml,
+    ``env_kwargs`` from both files, its hyperparameters as they are, and ``source: rl_zoo``.
+    """
+    run_dir = Path(run_dir)
+    config = _read_yaml(run_dir / CONFIG) if (run_dir / CONFIG).is_file() else None
+    if not isinstance(config, dict):
         return None
-    try:
-        with open(path) as handle:
-            config = yaml.safe_load(handle)
-    except (OSError, yaml.YAMLError):
+    if not (run_dir / ZOO_ARGS).is_file():
+        return config
+    args = _read_yaml(run_dir / ZOO_ARGS)
+    if not isinstance(args, dict):
         return None
-    return config if isinstance(config, dict) else None
+    return {"algo": args.get("algo"), "env_id": args.get("env"), "source": "rl_zoo",
+            "env_kwargs": {**(config.get("env_kwargs") or {}), **(args.get("env_kwargs") or {})},
+            "hyperparams": config}

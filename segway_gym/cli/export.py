@@ -1,0 +1,51 @@
+"""Export the deterministic policy of an SB3 model without pickle, for onnxruntime, numpy or a microcontroller.
+
+    python export.py runs/ppo/best_model.zip --out ppo.onnx   # ONNX (onnxruntime)
+    python export.py runs/ppo/best_model.zip --out ppo.npz    # arrays + JSON metadata (numpy)
+    python export.py runs/ppo/best_model.zip --out ppo.c      # C99: ppo.c and ppo.h
+
+MODEL is a .zip written by train.py or RL Zoo; its algorithm, task and
+VecNormalize statistics come from its run folder (or --algo). The export holds
+everything between the raw observation and the torque command: the observation
+normalisation, the actor, and SB3's post-processing (tanh squash and rescale, or
+clipping). ``evaluate.py FILE.npz`` or ``FILE.onnx`` scores it as it scores the zip.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", type=Path, metavar="MODEL", help="an SB3 model .zip (train.py or RL Zoo)")
+    parser.add_argument("--out", type=Path, required=True, metavar="FILE",
+                        help="the export; its suffix names the format: .onnx, .npz or .c")
+    parser.add_argument("--algo", help="the model's algorithm when no config.yml beside it says it")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from segway_gym.control.baselines import PolicyError
+    from segway_gym.export import SUFFIXES, ExportError
+
+    try:
+        if args.out.suffix not in SUFFIXES:
+            raise ExportError(f"--out {args.out}: the suffix names the format: one of {', '.join(SUFFIXES)}")
+        from segway_gym.rl.export import export_model
+
+        policy, written = export_model(args.model, args.out, args.algo)
+    except (PolicyError, ExportError, ValueError) as error:
+        print(f"export.py: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"export.py: error: {error}", file=sys.stderr)
+        return 1
+    layers = " -> ".join(op["op"] for op in policy.metadata["layers"])
+    print(f"{args.model} ({policy.metadata['algo'].upper()}, {policy.metadata['env_id']}): "
+          f"{policy.observation_size} observations -> {layers} -> {policy.metadata['postprocess']}")
+    print("wrote " + ", ".join(str(path) for path in written))
+    return 0

@@ -1,0 +1,49 @@
+"""Policies without pickle: exported policies as arrays (.npz), ONNX graphs (.onnx) and C99 sources (.c).
+
+This layer needs numpy alone (and the ``export`` extra for ONNX); turning an SB3
+model into an :class:`ExportedPolicy` is :func:`segway_gym.rl.export.from_sb3`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from segway_gym.export.policy import ExportedPolicy, ExportError
+
+SUFFIXES = (".npz", ".onnx", ".c")
+"""The formats ``export.py --out FILE`` writes, by suffix."""
+LOADABLE = (".npz", ".onnx")
+"""The formats that load back as policies (:func:`load_policy`)."""
+
+
+def write(policy: ExportedPolicy, path: str | Path) -> list[Path]:
+    """Write ``policy`` in the format the suffix of ``path`` names; returns the files written."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        return [policy.save(path)]
+    if path.suffix == ".onnx":
+        from segway_gym.export.onnx_file import write_onnx
+
+        return [write_onnx(policy, path)]
+    if path.suffix == ".c":
+        from segway_gym.export.c_source import write_c
+
+        return list(write_c(policy, path))
+    raise ExportError(f"{path}: the suffix names the format: one of {', '.join(SUFFIXES)}")
+
+
+def load_policy(path: str | Path):
+    """A batch policy from an exported ``.npz`` (numpy) or ``.onnx`` (onnxruntime) file; ExportError otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise ExportError(f"{path}: no such policy file")
+    if path.suffix == ".npz":
+        return ExportedPolicy.load(path)
+    if path.suffix == ".onnx":
+        from segway_gym.export.onnx_file import OnnxPolicy
+
+        return OnnxPolicy(path)
+    raise ExportError(f"{path}: exported policies load from {' or '.join(LOADABLE)} files")
+
+
+__all__ = ["ExportedPolicy", "ExportError", "write", "load_policy", "SUFFIXES", "LOADABLE"]

@@ -1,0 +1,131 @@
+"""An :class:`~segway_gym.export.policy.ExportedPolicy` as dependency-free C99, for a microcontroller.
+
+``write_c(policy, "policy.c")`` writes ``policy.c`` and ``policy.h``::
+
+    void segway_policy(const float *obs, float *action);
+
+The weights are ``static const float`` arrays (they stay in flash), the function
+allocates nothing (two stack buffers as wide as the widest layer) and calls only
+``tanhf`` from libm. ``obs`` is the raw observation, ``action`` the normalised
+torque command a in [-1, 1] (u = a * max_torque), as ``env.step`` takes it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from segway_gym.export.policy import ExportedPolicy, ExportError
+
+FUNCTION = "segway_policy"
+
+
+def _float(value) -> str:
+    """A C float literal that reads back as the same float32 (9 significant digits)."""
+    text = f"{float(np.float32(value)):.9g}"
+    return f"{text}f" if re.search(r"[.eE]", text) else f"{text}.0f"
+
+
+def _floats(values) -> str:
+    """A C initialiser of float literals."""
+    items = [_float(v) for v in np.asarray(values, dtype=np.float32).reshape(-1)]
+    lines = [", ".join(items[i:i + 8]) for i in range(0, len(items), 8)]
+    return "{\n    " + ",\n    ".join(lines) + "\n}"
+
+
+def write_c(policy: ExportedPolicy, path: str | Path) -> tuple[Path, Path]:
+    """Write ``path`` (.c) and the header beside it (.h); returns both paths."""
+    path = Path(path)
+    if path.suffix != ".c":
+        raise ExportError(f"{path}: the C export is a .c file (its header is written beside it)")
+    header = path.with_suffix(".h")
+    guard = re.sub(r"\W", "_", header.name).upper()
+    arrays, meta = policy.arrays, policy.metadata
+    n_obs, n_act = policy.observation_size, policy.action_size
+    width = max([n_obs] + [weights[0].shape[0] for op, weights in policy.layers if op["op"] == "linear"])
+    summary = {key: meta.get(key) for key in ("algo", "env_id", "env_kwargs", "source") if key in meta}
+
+    definitions = [
+        f"static const float obs_offset[{n_obs}] = {_floats(arrays['obs_offset'])};",
+        f"static const float obs_scale[{n_obs}] = {_floats(arrays['obs_scale'])};",
+        f"static const float action_low[{n_act}] = {_floats(arrays['action_low'])};",
+        f"static const float action_high[{n_act}] = {_floats(arrays['action_high'])};",
+    ]
+    body = [f"    float a[{width}], b[{width}];", "    float *x = a, *y = b, *t;", "    int i, j;", ""]
+    body.append(f"    for (i = 0; i < {n_obs}; ++i) {{")
+    body.append("        x[i] = (obs[i] - obs_offset[i]) / obs_scale[i];")
+    if meta.get("obs_clip") is not None:
+        clip = _float(meta["obs_clip"])
+        body.append(f"        if (x[i] > {clip}) x[i] = {clip};")
+        body.append(f"        if (x[i] < -{clip}) x[i] = -{clip};")
+    body.append("    }")
+    current = n_obs
+    for index, (op, weights) in enumerate(policy.layers):
+        name = op["op"]
+        if name == "linear":
+            weight, bias = weights
+            out = weight.shape[0]
+            # Row-major (out, in), flat: one brace level, the layout of the .npz weight.
+            definitions.append(f"static const float layer{index}_weight[{out * current}] = {_floats(weight)};")
+            start = "0.0f"
+            if bias is not None:
+                definitions.append(f"static const float layer{index}_bias[{out}] = {_floats(bias)};")
+                start = f"layer{index}_bias[i]"
+            body += [f"    /* layer {index}: linear {current} -> {out} */",
+                     f"    for (i = 0; i < {out}; ++i) {{",
+                     f"        float s = {start};",
+                     f"        for (j = 0; j < {current}; ++j) s += layer{index}_weight[i * {current} + j] * x[j];",
+                     "        y[i] = s;",
+                     "    }",
+                     "    t = x; x = y; y = t;"]
+            current = out
+            continue
+        expression = {
+            "tanh": "tanhf(x[i])",
+            "relu": "x[i] > 0.0f ? x[i] : 0.0f",
+            "leaky_relu": f"x[i] >= 0.0f ? x[i] : x[i] * {_float(op.get('slope', 0.0))}",
+            "hardtanh": (f"x[i] < {_float(op.get('min', 0.0))} ? {_float(op.get('min', 0.0))} : "
+                         f"(x[i] > {_float(op.get('max', 0.0))} ? {_float(op.get('max', 0.0))} : x[i])"),
+            "softsign": "x[i] / (1.0f + (x[i] < 0.0f ? -x[i] : x[i]))",
+        }[name]
+        body.append(f"    /* layer {index}: {name} */")
+        body.append(f"    for (i = 0; i < {current}; ++i) x[i] = {expression};")
+    body.append(f"    /* SB3's post-processing: {meta['postprocess']} */")
+    body.append(f"    for (i = 0; i < {n_act}; ++i) {{")
+    if meta["postprocess"] == "clip":
+        body += ["        float v = x[i];",
+                 "        if (v < action_low[i]) v = action_low[i];",
+                 "        if (v > action_high[i]) v = action_high[i];",
+                 "        action[i] = v;"]
+    else:
+        value = "tanhf(x[i])" if meta["postprocess"] == "tanh_rescale" else "x[i]"
+        body.append(f"        action[i] = action_low[i] + 0.5f * ({value} + 1.0f) * (action_high[i] - action_low[i]);")
+    body.append("    }")
+
+    note = json.dumps(summary, sort_keys=True).replace("*/", "* /")
+    header.write_text(f"""/* Generated by segway-gym's export.py: {note} */
+#ifndef {guard}
+#define {guard}
+
+#define SEGWAY_POLICY_OBS_SIZE {n_obs}
+#define SEGWAY_POLICY_ACTION_SIZE {n_act}
+
+/* obs: the raw observation [x, phi, x_dot, phi_dot, ...] (SEGWAY_POLICY_OBS_SIZE floats);
+   action: the normalised torque command a (u = a * max_torque). No allocation, no state. */
+void {FUNCTION}(const float *obs, float *action);
+
+#endif
+""")
+    path.write_text(f"""/* Generated by segway-gym's export.py: {note} */
+#include <math.h>
+#include "{header.name}"
+
+""" + "\n".join(definitions) + f"""
+
+void {FUNCTION}(const float *obs, float *action)
+{{
+""" + "\n".join(body) + "\n}\n")
+    return path, header

@@ -1,0 +1,122 @@
+"""An :class:`~segway_gym.export.policy.ExportedPolicy` as an ONNX graph, and ONNX policies run by onnxruntime.
+
+The graph takes ``obs`` (float32, shape (n, obs)) and gives ``action`` (float32,
+(n, act)), through the same steps as the numpy forward pass: the observation
+normalisation, the layers, SB3's post-processing. The policy's metadata (its task
+and origin) travels in the model's ``metadata_props`` under ``segway_gym``.
+Needs the ``export`` extra (onnx, onnxruntime).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from segway_gym.export.policy import ExportedPolicy, ExportError
+
+METADATA_KEY = "segway_gym"
+OPSET = 17
+
+
+def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
+    """Write ``policy`` as an ONNX model (built node by node with onnx.helper; checked by onnx.checker)."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    path = Path(path)
+    arrays, meta = policy.arrays, policy.metadata
+    initializers, nodes = [], []
+
+    def constant(name, value, dtype=np.float32):
+        initializers.append(numpy_helper.from_array(np.asarray(value, dtype=dtype), name))
+        return name
+
+    def node(op, inputs, **attributes):
+        output = f"{op.lower()}_{len(nodes)}"
+        nodes.append(helper.make_node(op, inputs, [output], **attributes))
+        return output
+
+    x = node("Sub", ["obs", constant("obs_offset", arrays["obs_offset"])])
+    x = node("Div", [x, constant("obs_scale", arrays["obs_scale"])])
+    if meta.get("obs_clip") is not None:
+        clip = float(meta["obs_clip"])
+        x = node("Clip", [x, constant("obs_clip_min", -clip), constant("obs_clip_max", clip)])
+    for index, (op, weights) in enumerate(policy.layers):
+        name = op["op"]
+        if name == "linear":
+            weight, bias = weights
+            inputs = [x, constant(f"layer{index}_weight_t", weight.T)]
+            x = node("MatMul", inputs)
+            if bias is not None:
+                x = node("Add", [x, constant(f"layer{index}_bias", bias)])
+        elif name == "tanh":
+            x = node("Tanh", [x])
+        elif name == "relu":
+            x = node("Relu", [x])
+        elif name == "leaky_relu":
+            x = node("LeakyRelu", [x], alpha=float(op["slope"]))
+        elif name == "hardtanh":
+            x = node("Clip", [x, constant(f"layer{index}_min", op["min"]), constant(f"layer{index}_max", op["max"])])
+        elif name == "softsign":
+            x = node("Softsign", [x])
+    low, high = arrays["action_low"], arrays["action_high"]
+    if meta["postprocess"] == "clip":
+        x = node("Max", [x, constant("action_low", low)])
+        x = node("Min", [x, constant("action_high", high)])
+    else:
+        if meta["postprocess"] == "tanh_rescale":
+            x = node("Tanh", [x])
+        # low + 0.5 (x + 1)(high - low) = x * half_range + middle
+        x = node("Mul", [x, constant("action_half_range", 0.5 * (high - low))])
+        x = node("Add", [x, constant("action_middle", 0.5 * (high + low))])
+    nodes.append(helper.make_node("Identity", [x], ["action"]))
+    graph = helper.make_graph(
+        nodes, "segway_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", policy.observation_size])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", policy.action_size])],
+        initializers)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="segway-gym")
+    model.ir_version = 8  # what every onnxruntime since 1.10 reads
+    helper.set_model_props(model, {METADATA_KEY: json.dumps(meta, sort_keys=True)})
+    onnx.checker.check_model(model, full_check=True)
+    path.write_bytes(model.SerializeToString())
+    return path
+
+
+class OnnxPolicy:
+    """An ONNX policy file run by onnxruntime, as a batch policy (observations (n, obs) -> actions (n, act)).
+
+    ONNX files hold a graph of operators, not code; onnxruntime runs only its own
+    operators. ``metadata`` is the exporting policy's (its task), where the file has it.
+    """
+
+    def __init__(self, path: str | Path):
+        try:
+            import onnxruntime
+        except ImportError:
+            raise ExportError("running .onnx policies needs onnxruntime: pip install 'segway-gym[export]'") from None
+        path = Path(path)
+        options = onnxruntime.SessionOptions()
+        options.intra_op_num_threads = 1  # one observation per call: threads only cost
+        options.inter_op_num_threads = 1
+        try:
+            self.session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        except Exception as error:  # onnxruntime raises its own kinds for a damaged file
+            raise ExportError(f"{path}: not a readable ONNX model ({type(error).__name__})") from None
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        if len(inputs) != 1 or len(outputs) < 1 or len(inputs[0].shape) != 2 or not isinstance(
+                inputs[0].shape[1], int):
+            raise ExportError(f"{path}: a policy takes one (n, obs) input and gives (n, act) actions")
+        self.input_name, self.output_name = inputs[0].name, outputs[0].name
+        self.observation_size = int(inputs[0].shape[1])
+        props = self.session.get_modelmeta().custom_metadata_map
+        try:
+            self.metadata = json.loads(props[METADATA_KEY]) if METADATA_KEY in props else {}
+        except ValueError:
+            raise ExportError(f"{path}: its {METADATA_KEY} metadata is not JSON") from None
+
+    def __call__(self, observation) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)[:, :self.observation_size]
+        return self.session.run([self.output_name], {self.input_name: np.ascontiguousarray(obs)})[0]

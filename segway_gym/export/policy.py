@@ -1,0 +1,217 @@
+"""A trained policy as plain arrays and JSON: what runs between the raw observation and the torque command.
+
+An :class:`ExportedPolicy` is the deterministic policy of an SB3 model with
+nothing of Python's pickle or torch left in it::
+
+    action = post(net((obs - offset) / scale, clipped to +-clip))
+
+- ``offset``, ``scale``, ``clip``: VecNormalize's running mean, sqrt(var + eps)
+  and clip_obs, or a fixed scale (``ScaledObservation``), or 0 and 1;
+- ``net``: :data:`OPS` in order (``linear`` layers and elementwise activations);
+- ``post``: SB3's own post-processing of ``predict``: for squashed policies (SAC)
+  a tanh, then for SAC and TD3 the rescale from [-1, 1] to the action space,
+  for PPO and A2C a clip to it.
+
+The ``.npz`` file holds the arrays and a ``metadata`` entry of JSON text (the
+layers, the task it was trained on, where it came from); it loads with
+``numpy.load(..., allow_pickle=False)``, so a crafted file cannot run code, and
+:meth:`ExportedPolicy.load` checks every shape and value before the policy runs.
+
+>>> import numpy as np
+>>> policy = ExportedPolicy.from_layers(
+...     [("linear", np.array([[2.0, 0.0, 0.0, 0.0]]), None), ("tanh",)],
+...     offset=np.zeros(4), scale=np.ones(4), low=[-1.0], high=[1.0])
+>>> policy(np.array([[0.1, 0.0, 0.0, 0.0]])).round(4)
+array([[0.1974]], dtype=float32)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "segway-gym-policy"
+VERSION = 1
+OPS = ("linear", "tanh", "relu", "leaky_relu", "hardtanh", "softsign")
+"""What a network may be made of: each op runs in numpy here, in ONNX, and in the C export with only tanh."""
+POSTPROCESS = ("clip", "rescale", "tanh_rescale")
+"""SB3's action post-processing: PPO/A2C clip to the action space, TD3 rescales its tanh output, SAC squashes
+its mean with tanh and rescales."""
+
+
+class ExportError(ValueError):
+    """A policy file or model that cannot be exported or loaded as an :class:`ExportedPolicy`."""
+
+
+class ExportedPolicy:
+    """A deterministic policy as arrays: call it on a batch of observations (n, obs) to get actions (n, act).
+
+    Build it with :meth:`from_layers` (or ``segway_gym.rl.export.from_sb3``), save it with :meth:`save` and
+    read it back with :meth:`load`. ``metadata`` is JSON-able: ``env_id``, ``env_kwargs`` (its task), ``algo``.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]):
+        self.arrays = {key: np.asarray(value) for key, value in arrays.items()}
+        self.metadata = metadata
+        self._check()
+        self.layers = [(op, self._weights(op)) for op in metadata["layers"]]
+        self.observation_size = int(self.arrays["obs_offset"].shape[0])
+        self.action_size = int(self.arrays["action_low"].shape[0])
+
+    # Building -----------------------------------------------------------------------------------------
+    @classmethod
+    def from_layers(cls, layers, offset, scale, low, high, clip: float | None = None,
+                    postprocess: str = "clip", **metadata) -> ExportedPolicy:
+        """A policy from ``layers``: ``("linear", weight (out, in), bias or None)``, ``("tanh",)``,
+        ``("leaky_relu", slope)``, ``("hardtanh", min, max)``, ``("relu",)``, ``("softsign",)``."""
+        arrays = {"obs_offset": np.asarray(offset, dtype=np.float64), "obs_scale": np.asarray(scale, np.float64),
+                  "action_low": np.asarray(low, dtype=np.float64), "action_high": np.asarray(high, np.float64)}
+        ops = []
+        for index, (op, *args) in enumerate(layers):
+            if op == "linear":
+                weight, bias = args
+                arrays[f"layer{index}.weight"] = np.asarray(weight, dtype=np.float32)
+                entry = {"op": op, "weight": f"layer{index}.weight", "bias": None}
+                if bias is not None:
+                    arrays[f"layer{index}.bias"] = np.asarray(bias, dtype=np.float32)
+                    entry["bias"] = f"layer{index}.bias"
+            elif op == "leaky_relu":
+                entry = {"op": op, "slope": float(args[0])}
+            elif op == "hardtanh":
+                entry = {"op": op, "min": float(args[0]), "max": float(args[1])}
+            else:
+                entry = {"op": op}
+            ops.append(entry)
+        return cls(arrays, {"format": FORMAT, "version": VERSION, "layers": ops, "obs_clip": clip,
+                            "postprocess": postprocess, **metadata})
+
+    # Checks: everything a crafted file could get wrong, before anything runs ------------------------------
+    def _check(self) -> None:
+        meta, arrays = self.metadata, self.arrays
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            found = meta.get("format") if isinstance(meta, dict) else meta
+            raise ExportError(f"not a {FORMAT} file (metadata format {found!r})")
+        if meta.get("version") != VERSION:
+            raise ExportError(f"{FORMAT} version {meta.get('version')!r} is not supported (this is version {VERSION})")
+        for key, array in arrays.items():
+            if array.dtype.kind != "f" or not np.all(np.isfinite(array)):
+                raise ExportError(f"array {key!r} must hold finite floats, got dtype {array.dtype}")
+        for key in ("obs_offset", "obs_scale", "action_low", "action_high"):
+            if key not in arrays or arrays[key].ndim != 1 or arrays[key].size == 0:
+                raise ExportError(f"array {key!r} must be a non-empty vector")
+        if arrays["obs_scale"].shape != arrays["obs_offset"].shape or np.any(arrays["obs_scale"] <= 0):
+            raise ExportError("obs_scale must be positive, one per observation component")
+        if arrays["action_high"].shape != arrays["action_low"].shape or np.any(
+                arrays["action_high"] <= arrays["action_low"]):
+            raise ExportError("action_high must exceed action_low, one per action component")
+        clip = meta.get("obs_clip")
+        if clip is not None and not (isinstance(clip, (int, float)) and math.isfinite(clip) and clip > 0):
+            raise ExportError(f"obs_clip must be a positive number or null, got {clip!r}")
+        if meta.get("postprocess") not in POSTPROCESS:
+            raise ExportError(f"postprocess must be one of {', '.join(POSTPROCESS)}, got {meta.get('postprocess')!r}")
+        layers = meta.get("layers")
+        if not isinstance(layers, list) or not layers:
+            raise ExportError("layers must be a non-empty list")
+        width = arrays["obs_offset"].shape[0]
+        for index, op in enumerate(layers):
+            if not isinstance(op, dict) or op.get("op") not in OPS:
+                raise ExportError(f"layer {index}: op must be one of {', '.join(OPS)}, got {op!r}")
+            if op["op"] == "linear":
+                weight = arrays.get(op.get("weight"))
+                if weight is None or weight.ndim != 2 or weight.shape[1] != width:
+                    raise ExportError(f"layer {index}: a weight of shape (out, {width}) is needed")
+                width = weight.shape[0]
+                if op.get("bias") is not None:
+                    bias = arrays.get(op["bias"])
+                    if bias is None or bias.shape != (width,):
+                        raise ExportError(f"layer {index}: a bias of shape ({width},) is needed")
+            for key in {"leaky_relu": ("slope",), "hardtanh": ("min", "max")}.get(op["op"], ()):
+                if not (isinstance(op.get(key), (int, float)) and math.isfinite(op[key])):
+                    raise ExportError(f"layer {index}: {op['op']} needs a finite {key!r}")
+        if width != arrays["action_low"].shape[0]:
+            raise ExportError(f"the network gives {width} outputs for {arrays['action_low'].shape[0]} actions")
+
+    def _weights(self, op: dict):
+        if op["op"] != "linear":
+            return None
+        bias = self.arrays[op["bias"]] if op.get("bias") is not None else None
+        return self.arrays[op["weight"]], bias
+
+    # Running --------------------------------------------------------------------------------------------
+    def preprocess(self, observation) -> np.ndarray:
+        """The network's input, float32: (obs - offset) / scale, clipped; computed in float64 as SB3 does."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[1] < self.observation_size:
+            raise ValueError(f"observation must have shape (n, >= {self.observation_size}) or "
+                             f"(>= {self.observation_size},), got {obs.shape}")
+        x = (obs[:, :self.observation_size] - self.arrays["obs_offset"]) / self.arrays["obs_scale"]
+        clip = self.metadata.get("obs_clip")
+        if clip is not None:
+            x = np.clip(x, -clip, clip)
+        return x.astype(np.float32)
+
+    def __call__(self, observation) -> np.ndarray:
+        """Actions (n, act) as float32 for observations (n, >= obs), or one action (act,) for one observation
+        (obs,), as ``env.step`` takes it; the leading columns are read."""
+        if np.ndim(observation) == 1:
+            return self(np.asarray(observation)[None])[0]
+        x = self.preprocess(observation)
+        for op, weights in self.layers:
+            name = op["op"]
+            if name == "linear":
+                weight, bias = weights
+                x = x @ weight.T
+                if bias is not None:
+                    x = x + bias
+            elif name == "tanh":
+                x = np.tanh(x)
+            elif name == "relu":
+                x = np.maximum(x, np.float32(0))
+            elif name == "leaky_relu":
+                x = np.where(x >= 0, x, x * np.float32(op["slope"]))
+            elif name == "hardtanh":
+                x = np.clip(x, np.float32(op["min"]), np.float32(op["max"]))
+            elif name == "softsign":
+                x = x / (np.float32(1) + np.abs(x))
+        low, high = self.arrays["action_low"], self.arrays["action_high"]
+        post = self.metadata["postprocess"]
+        if post == "clip":
+            return np.clip(x, low, high).astype(np.float32)
+        if post == "tanh_rescale":
+            x = np.tanh(x)
+        return (low + 0.5 * (x.astype(np.float64) + 1.0) * (high - low)).astype(np.float32)
+
+    # Files ----------------------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the ``.npz`` (the arrays and the JSON ``metadata``); no pickle inside."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            raise ExportError(f"{path}: an exported policy's arrays go in a .npz file")
+        with open(path, "wb") as handle:
+            np.savez(handle, metadata=np.array(json.dumps(self.metadata, sort_keys=True)), **self.arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> ExportedPolicy:
+        """Read a ``.npz`` written by :meth:`save`: no pickle is ever loaded, and every shape is checked."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {key: data[key] for key in data.files}
+        except (OSError, ValueError, EOFError) as error:  # ValueError: it holds objects (pickles): refused
+            raise ExportError(f"{path}: not a readable exported policy ({error})") from None
+        text = arrays.pop("metadata", None)
+        if text is None or text.dtype.kind != "U" or text.ndim != 0:
+            raise ExportError(f"{path}: no JSON metadata entry")
+        try:
+            metadata = json.loads(str(text))
+        except ValueError as error:
+            raise ExportError(f"{path}: its metadata is not JSON ({error})") from None
+        try:
+            return cls(arrays, metadata)
+        except ExportError as error:
+            raise ExportError(f"{path}: {error}") from None

@@ -1,0 +1,147 @@
+"""SB3 models as pickle-free policies: :func:`from_sb3` reads the deterministic actor out of a model.
+
+Everything between the raw observation and the torque command goes in: the
+VecNormalize statistics (or a ``ScaledObservation`` scale), the actor's layers,
+and what ``model.predict(obs, deterministic=True)`` does after the network (SAC's
+tanh squash and rescale, TD3's rescale, PPO's and A2C's clip). The result equals
+``predict`` to float32 precision (the tests hold it to 1e-5).
+
+``export.py MODEL --out FILE`` runs :func:`export_model`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from segway_gym.export import ExportedPolicy, ExportError, write
+
+
+def _layers(module, where: str) -> list[tuple]:
+    """The ops of a torch module made of Linear layers and elementwise activations, in order."""
+    from torch import nn
+
+    if isinstance(module, nn.Sequential):
+        return [layer for child in module for layer in _layers(child, where)]
+    if isinstance(module, nn.Linear):
+        bias = None if module.bias is None else module.bias.detach().cpu().numpy()
+        return [("linear", module.weight.detach().cpu().numpy(), bias)]
+    if isinstance(module, (nn.Identity, nn.Flatten)):
+        return []
+    if isinstance(module, nn.Tanh):
+        return [("tanh",)]
+    if isinstance(module, nn.ReLU):
+        return [("relu",)]
+    if isinstance(module, nn.LeakyReLU):
+        return [("leaky_relu", module.negative_slope)]
+    if isinstance(module, nn.Hardtanh):  # ReLU6 too, with its own bounds
+        return [("hardtanh", module.min_val, module.max_val)]
+    if isinstance(module, nn.Softsign):
+        return [("softsign",)]
+    raise ExportError(f"{where}: {type(module).__name__} cannot be exported (supported: Linear, Tanh, ReLU, "
+                      f"LeakyReLU, Hardtanh, Softsign, Identity)")
+
+
+def _feature_scale(extractor, size: int) -> np.ndarray:
+    """The per-component divisor of the actor's features extractor (1 for SB3's FlattenExtractor)."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    from segway_gym.rl.symmetric import ScaledObservation
+
+    if isinstance(extractor, FlattenExtractor):
+        return np.ones(size)
+    if isinstance(extractor, ScaledObservation):
+        return extractor.scale.detach().cpu().numpy().astype(np.float64)
+    raise ExportError(f"features extractor {type(extractor).__name__} cannot be exported "
+                      f"(supported: FlattenExtractor, ScaledObservation)")
+
+
+def _actor(policy) -> tuple[object, list[tuple], str]:
+    """(features extractor, layers, post-processing) of an SB3 policy's deterministic action."""
+    from stable_baselines3.common.distributions import (
+        DiagGaussianDistribution,
+        SquashedDiagGaussianDistribution,
+        StateDependentNoiseDistribution,
+    )
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+    from stable_baselines3.td3.policies import TD3Policy
+
+    def squashes(distribution) -> bool:
+        if isinstance(distribution, SquashedDiagGaussianDistribution):
+            return True
+        if isinstance(distribution, StateDependentNoiseDistribution):
+            return distribution.bijector is not None
+        if isinstance(distribution, DiagGaussianDistribution):
+            return False
+        raise ExportError(f"action distribution {type(distribution).__name__} cannot be exported (a Box action "
+                          f"space is needed)")
+
+    if isinstance(policy, ActorCriticPolicy):  # PPO, A2C
+        layers = _layers(policy.mlp_extractor.policy_net, "mlp_extractor.policy_net")
+        layers += _layers(policy.action_net, "action_net")
+        extractor = policy.pi_features_extractor
+        tanh = squashes(policy.action_dist)
+    elif isinstance(policy, SACPolicy):
+        actor = policy.actor
+        layers = _layers(actor.latent_pi, "actor.latent_pi") + _layers(actor.mu, "actor.mu")
+        extractor, tanh = actor.features_extractor, squashes(actor.action_dist)
+    elif isinstance(policy, TD3Policy):
+        layers = _layers(policy.actor.mu, "actor.mu")  # ends with its own tanh
+        extractor, tanh = policy.actor.features_extractor, False
+    else:
+        raise ExportError(f"policy {type(policy).__name__} cannot be exported (PPO, A2C, SAC and TD3 policies can)")
+    if tanh:
+        post = "tanh_rescale" if policy.squash_output else None
+        if post is None:
+            raise ExportError("a tanh-squashed distribution without squash_output is not SB3's convention")
+    else:
+        post = "rescale" if policy.squash_output else "clip"
+    return extractor, layers, post
+
+
+def from_sb3(model, vecnormalize=None, **metadata) -> ExportedPolicy:
+    """The deterministic policy of an SB3 ``model`` (with its VecNormalize statistics, if it used them)."""
+    from gymnasium import spaces
+
+    policy = model.policy
+    if not isinstance(policy.action_space, spaces.Box) or not isinstance(policy.observation_space, spaces.Box):
+        raise ExportError("only Box observation and action spaces can be exported")
+    size = int(np.prod(policy.observation_space.shape))
+    extractor, layers, post = _actor(policy)
+    scale = _feature_scale(extractor, size)
+    offset, clip = np.zeros(size), None
+    if vecnormalize is not None and vecnormalize.norm_obs:
+        if not np.all(scale == 1.0) and vecnormalize.clip_obs is not None:
+            raise ExportError("VecNormalize's clipping before a ScaledObservation extractor cannot be exported")
+        offset = np.asarray(vecnormalize.obs_rms.mean, dtype=np.float64)
+        scale = scale * np.sqrt(np.asarray(vecnormalize.obs_rms.var, dtype=np.float64) + vecnormalize.epsilon)
+        clip = float(vecnormalize.clip_obs)
+    space = policy.action_space
+    return ExportedPolicy.from_layers(layers, offset=offset, scale=scale, clip=clip, postprocess=post,
+                                      low=space.low.astype(np.float64), high=space.high.astype(np.float64),
+                                      policy=type(policy).__name__, **metadata)
+
+
+def export_model(model_path: str | Path, out: str | Path, algo: str | None = None) -> tuple[ExportedPolicy,
+                                                                                               list[Path]]:
+    """Export a train.py or RL Zoo model (with the statistics and task of its run) to ``out``."""
+    import stable_baselines3
+
+    import segway_gym
+    from segway_gym.envs import registration
+    from segway_gym.rl import models
+
+    model_path = Path(model_path)
+    algo, env_id, env_kwargs = models.model_settings(model_path, algo)
+    env_id = env_id or "Segway-v0"
+    task = registration.env_kwargs(env_id, env_kwargs) if env_id in registration.ENV_IDS else env_kwargs
+    loaded = models.load_model(model_path, task, algo)
+    digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    policy = from_sb3(loaded.model, loaded.obs_normalizer, algo=algo, env_id=env_id, env_kwargs=env_kwargs,
+                      source={"model": model_path.name, "sha256": digest},
+                      versions={"segway_gym": segway_gym.__version__,
+                                "stable_baselines3": stable_baselines3.__version__})
+    return policy, write(policy, out)

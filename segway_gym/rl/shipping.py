@@ -1,0 +1,84 @@
+"""Shipping a trained agent with the package: export it to ``segway_gym/pretrained/``, measure it, record it.
+
+``python bench/ship_pretrained.py RUN/best_model.zip`` runs :func:`ship`: the
+model becomes ``pretrained/<env_id>/<algo>.npz`` and its manifest entry records
+how it was trained (the run's config, seed and steps, the commit) and two
+evaluations against LQR on the task it was trained on: the reported figures
+(``episodes`` starts from evaluate.py's ``seed``) and a short check that the
+tests repeat, so that a change to the env that breaks a shipped agent fails CI.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+from pathlib import Path
+
+from segway_gym import pretrained
+from segway_gym.rl import models, runs
+
+REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr", "rms_tilt",
+            "max_abs_x", "settling_time")
+CHECK_MARGIN = 0.05
+"""How much dearer than when it shipped (relative cost to LQR) the check lets an agent become."""
+
+
+def commit() -> str:
+    """The commit of the working tree, with ``-dirty`` when it has uncommitted changes (``unknown`` outside git)."""
+    root = Path(__file__).resolve().parent.parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return f"{head}-dirty" if dirty else head
+
+
+def zip_timesteps(path: Path) -> int | None:
+    """The steps a saved SB3 model had trained for, from the JSON ``data`` entry of its zip (no unpickling)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile):
+        return None
+
+
+def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, seed: int = 0,
+         check_episodes: int = 20, check_seed: int = 1) -> dict:
+    """Export ``model_path`` into the package, measure it and write its manifest entry; returns the entry."""
+    from segway_gym.control.evaluation import score_against_lqr
+    from segway_gym.envs import registration
+    from segway_gym.rl.export import export_model
+
+    model_path = Path(model_path)
+    algo, env_id, _ = models.model_settings(model_path, algo)
+    with tempfile.TemporaryDirectory() as folder:
+        policy, _ = export_model(model_path, Path(folder) / "policy.npz", algo)
+    env_id = policy.metadata["env_id"]
+    task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
+    figures = score_against_lqr(policy, task, episodes, seed)
+    check = score_against_lqr(policy, task, check_episodes, check_seed)
+    run_dir = runs.find_run_dir(model_path)
+    config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
+    relative = Path(env_id) / f"{algo}.npz"
+    (pretrained.HERE / relative).parent.mkdir(parents=True, exist_ok=True)
+    policy.save(pretrained.HERE / relative)
+    entry = {
+        "file": relative.as_posix(),
+        "training": {"algo": algo, "env_id": env_id, "seed": config.get("seed"), "steps": zip_timesteps(model_path),
+                     "model": model_path.name, "command": config.get("command"), "commit": commit(),
+                     "config": config.get("hyperparams"), "env_kwargs": config.get("env_kwargs") or {}},
+        "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in REPORTED}},
+        "check": {"episodes": check_episodes, "seed": check_seed, "success_rate": check["success_rate"],
+                  "cost_ratio_to_lqr": check["cost_ratio_to_lqr"],
+                  "max_cost_ratio_to_lqr": check["cost_ratio_to_lqr"] * (1 + CHECK_MARGIN)},
+    }
+    manifest = pretrained.manifest() if pretrained.MANIFEST.is_file() else {}
+    manifest.setdefault(env_id, {})[algo] = entry
+    pretrained.MANIFEST.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    return entry

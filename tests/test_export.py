@@ -1,0 +1,263 @@
+"""Policies without pickle: each format equals SB3's predict, crafted files are refused, evaluate.py runs them."""
+
+import ctypes
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import A2C, PPO, SAC, TD3
+from stable_baselines3.common.vec_env import VecNormalize
+
+from segway_gym.export import ExportedPolicy, ExportError, load_policy, write
+from segway_gym.rl.export import from_sb3
+from segway_gym.rl.sb3 import SegwaySB3VecEnv
+from segway_gym.rl.symmetric import MirrorActorCriticPolicy, MirrorTD3Policy, ScaledMirrorSACPolicy
+
+ROOT = Path(__file__).resolve().parent.parent
+TOLERANCE = 1e-5
+TANH = {"activation_fn": torch.nn.Tanh}
+SCALE = {"features_extractor_kwargs": {"scale": [0.2, 0.05, 0.2, 0.3]}}
+OFF_POLICY = {"learning_starts": 64, "batch_size": 32, "buffer_size": 2000}
+# name: (algorithm, policy, its arguments, VecNormalize?): every algorithm, plain and mirror policies, both
+# normalisations, every post-processing (clip, tanh + rescale, rescale) and ReLU as well as tanh.
+MODELS = {
+    "ppo": (PPO, "MlpPolicy", {"n_steps": 64, "batch_size": 64}, True),
+    "ppo-mirror": (PPO, MirrorActorCriticPolicy, {"n_steps": 64, "batch_size": 64, "policy_kwargs": TANH}, False),
+    "a2c": (A2C, "MlpPolicy", {"n_steps": 8, "policy_kwargs": {"activation_fn": torch.nn.ReLU}}, True),
+    "sac": (SAC, "MlpPolicy", OFF_POLICY, False),
+    "sac-mirror": (SAC, ScaledMirrorSACPolicy, {**OFF_POLICY, "policy_kwargs": {**TANH, **SCALE}}, False),
+    "td3": (TD3, "MlpPolicy", OFF_POLICY, True),
+    "td3-mirror": (TD3, MirrorTD3Policy, {**OFF_POLICY, "policy_kwargs": TANH}, False),
+}
+FORMATS = ["numpy", ".npz", ".onnx", ".c"]
+
+
+class Trained:
+    """A briefly trained model, its statistics, and the SB3 reference action for observations."""
+
+    def __init__(self, name):
+        cls, policy, kwargs, normalize = MODELS[name]
+        venv = SegwaySB3VecEnv(num_envs=2, seed=1)
+        if normalize:
+            venv = VecNormalize(venv, norm_reward=False, clip_obs=5.0)
+        self.model = cls(policy, venv, seed=0, device="cpu", **kwargs)
+        self.model.learn(256)
+        self.vecnormalize = venv if normalize else None
+        if normalize:
+            venv.training = False
+        self.name, self.algo = name, name.split("-")[0]
+
+    def predict(self, obs):
+        if self.vecnormalize is not None:
+            obs = self.vecnormalize.normalize_obs(obs)
+        return self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0]
+
+
+@pytest.fixture(scope="module", params=list(MODELS))
+def trained(request):
+    torch.set_num_threads(1)
+    return Trained(request.param)
+
+
+def observations(n=10_000, seed=0):
+    """Random observations, to well past where balancing goes (and past VecNormalize's clip)."""
+    return np.random.default_rng(seed).normal(size=(n, 4)) * [0.6, 0.4, 2.0, 4.0]
+
+
+def compile_c(source: Path):
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    library = source.with_suffix(".so")
+    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
+                    "-o", str(library), str(source), "-lm"], check=True, capture_output=True)
+    function = ctypes.CDLL(str(library)).segway_policy
+    pointer = ctypes.POINTER(ctypes.c_float)
+    function.argtypes, function.restype = [pointer, pointer], None
+
+    def policy(obs):
+        obs = np.ascontiguousarray(obs, dtype=np.float32)
+        out = np.zeros((len(obs), 1), dtype=np.float32)
+        for row, action in zip(obs, out, strict=True):
+            function(row.ctypes.data_as(pointer), action.ctypes.data_as(pointer))
+        return out
+
+    return policy
+
+
+def exported_as(policy: ExportedPolicy, fmt: str, folder: Path):
+    if fmt == "numpy":
+        return policy
+    path = folder / f"policy{fmt}"
+    written = write(policy, path)
+    if fmt == ".c":
+        assert [p.suffix for p in written] == [".c", ".h"]
+        source = path.read_text()
+        assert "malloc" not in source and "#include <math.h>" in source
+        assert set(__import__("re").findall(r"\b([a-z]+f?)\(", source)) <= {"tanhf", "segway_policy"}
+        return compile_c(path)
+    return load_policy(path)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_export_equals_predict_on_random_observations(trained, fmt, tmp_path):
+    policy = exported_as(from_sb3(trained.model, trained.vecnormalize, algo=trained.algo), fmt, tmp_path)
+    obs = observations()
+    expected = trained.predict(obs)
+    actions = policy(obs)
+    assert actions.shape == expected.shape == (len(obs), 1)
+    np.testing.assert_allclose(actions, expected, rtol=0, atol=TOLERANCE)
+    assert np.ptp(expected) > 1e-3  # the policy is not a constant: the comparison means something
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_export_equals_predict_along_episodes(trained, fmt, tmp_path):
+    """Observations that a real closed loop visits, driven by the exported policy itself."""
+    policy = exported_as(from_sb3(trained.model, trained.vecnormalize, algo=trained.algo), fmt, tmp_path)
+    env = SegwaySB3VecEnv(num_envs=8, seed=5, max_episode_steps=200)
+    obs = env.reset()
+    for _ in range(300):
+        expected = trained.predict(obs)
+        actions = policy(obs)
+        np.testing.assert_allclose(actions, expected, rtol=0, atol=TOLERANCE)
+        obs, *_ = env.step(actions)
+
+
+def test_metadata_and_single_observations(trained, tmp_path):
+    policy = from_sb3(trained.model, trained.vecnormalize, algo=trained.algo, env_id="Segway-v0")
+    loaded = load_policy(policy.save(tmp_path / "p.npz"))
+    assert loaded.metadata == json.loads(json.dumps(policy.metadata))
+    obs = observations(3)
+    np.testing.assert_allclose(loaded(obs[0]), loaded(obs)[0], rtol=0, atol=1e-6)  # BLAS: one row or many
+    assert loaded(obs[0]).shape == (1,)
+    expected = {"ppo": "clip", "a2c": "clip", "sac": "tanh_rescale", "td3": "rescale"}[trained.algo]
+    assert loaded.metadata["postprocess"] == expected
+    if trained.name.endswith("mirror"):  # odd policies stay odd: exactly zero at the upright at rest
+        assert loaded(np.zeros(4))[0] == 0.0
+
+
+# Safe loaders -------------------------------------------------------------------------------------------------
+
+class Exploit:
+    def __reduce__(self):
+        return (Path.touch, (Path("/tmp/segway_gym_export_pwned"),))
+
+
+def test_a_pickle_inside_an_npz_is_refused_and_never_run(tmp_path):
+    marker = Path("/tmp/segway_gym_export_pwned")
+    marker.unlink(missing_ok=True)
+    path = tmp_path / "evil.npz"
+    np.savez(path, metadata=np.array(json.dumps({"format": "segway-gym-policy"})),
+             obs_offset=np.array([Exploit()], dtype=object))
+    with pytest.raises(ExportError, match="not a readable exported policy"):
+        load_policy(path)
+    assert not marker.exists()
+
+
+@pytest.fixture
+def good(tmp_path):
+    policy = ExportedPolicy.from_layers([("linear", np.ones((8, 4)), np.zeros(8)), ("tanh",),
+                                         ("linear", np.ones((1, 8)), None)],
+                                        offset=np.zeros(4), scale=np.ones(4), low=[-1.0], high=[1.0])
+    return policy
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda a, m: m.update(format="other"), "not a segway-gym-policy"),
+    (lambda a, m: m.update(version=99), "version 99"),
+    (lambda a, m: m["layers"].append({"op": "exec", "code": "import os"}), "op must be one of"),
+    (lambda a, m: a.update({"layer0.weight": np.ones((8, 5))}), r"shape \(out, 4\)"),
+    (lambda a, m: a.update({"layer2.weight": np.ones((2, 8))}), "2 outputs for 1 actions"),
+    (lambda a, m: a.update({"obs_scale": np.array([1.0, 0.0, 1.0, 1.0])}), "obs_scale must be positive"),
+    (lambda a, m: a.update({"obs_offset": np.array([np.nan, 0, 0, 0])}), "finite floats"),
+    (lambda a, m: a.update({"obs_offset": np.array(["a", "b", "c", "d"])}), "finite floats"),
+    (lambda a, m: m.update(postprocess="eval"), "postprocess must be one of"),
+    (lambda a, m: m.update(obs_clip=-1), "obs_clip"),
+    (lambda a, m: a.pop("layer0.bias"), "a bias of shape"),
+])
+def test_crafted_files_are_refused_before_anything_runs(good, tmp_path, change, message):
+    arrays, meta = dict(good.arrays), json.loads(json.dumps(good.metadata))
+    change(arrays, meta)
+    path = tmp_path / "crafted.npz"
+    np.savez(path, metadata=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(ExportError, match=message):
+        load_policy(path)
+
+
+@pytest.mark.parametrize(("name", "content", "message"), [
+    ("x.npz", b"not a zip", "not a readable exported policy"),
+    ("x.onnx", b"\x08\x07garbage", "not a readable ONNX model"),
+    ("x.zip", b"", "load from .npz or .onnx"),
+    ("missing.npz", None, "no such policy file"),
+])
+def test_damaged_files_are_one_line_errors(tmp_path, name, content, message):
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(ExportError, match=message):
+        load_policy(path)
+
+
+def test_unexportable_parts_are_named():
+    model = PPO("MlpPolicy", SegwaySB3VecEnv(num_envs=1), device="cpu",
+                policy_kwargs={"activation_fn": torch.nn.GELU})
+    with pytest.raises(ExportError, match="GELU cannot be exported"):
+        from_sb3(model)
+
+
+# The command line ----------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "ppo"
+    result = subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--timesteps", "1024",
+                             "--n-envs", "4", "--set", "n_steps:256", "batch_size:256", "normalize:true",
+                             "policy:MlpPolicy", "--eval-freq", "1024", "--eval-episodes", "2", "--no-progress",
+                             "--env-kwargs", "tilt_limit:0.5", "--out", str(out)],
+                            capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def script(*args):
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT, timeout=300,
+                          env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "SDL_VIDEODRIVER": "dummy"})
+
+
+def test_export_py_writes_each_format_and_evaluate_py_gives_the_same_table(ppo_run, tmp_path):
+    model = ppo_run / "model.zip"
+    for suffix in (".onnx", ".npz", ".c"):
+        result = script(str(ROOT / "export.py"), str(model), "--out", str(tmp_path / f"policy{suffix}"))
+        assert result.returncode == 0, result.stderr
+        assert "wrote" in result.stdout
+    assert (tmp_path / "policy.h").is_file()
+    exported = load_policy(tmp_path / "policy.npz")
+    assert exported.metadata["env_kwargs"] == {"tilt_limit": 0.5} and exported.metadata["algo"] == "ppo"
+    tables = {}
+    for name, spec in (("zip", model), ("npz", tmp_path / "policy.npz"), ("onnx", tmp_path / "policy.onnx")):
+        out = tmp_path / f"eval-{name}"
+        result = script(str(ROOT / "evaluate.py"), str(spec), "lqr", "--episodes", "5", "--no-plots",
+                        "--out", str(out))
+        assert result.returncode == 0, result.stderr
+        tables[name] = json.loads((out / "results.json").read_text())
+    rows = {name: next(iter(table["policies"].values())) for name, table in tables.items()}
+    for name in ("npz", "onnx"):
+        assert tables[name]["env_kwargs"] == tables["zip"]["env_kwargs"]  # the model's own task
+        for key, value in rows["zip"].items():
+            assert rows[name][key] == pytest.approx(value, rel=1e-4, abs=1e-6, nan_ok=True), (name, key)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--out", "policy.txt"], "suffix names the format"),
+    (["--out", "policy.onnx", "--algo", "sac"], "saved by PPO, not SAC"),
+])
+def test_export_py_refuses_in_one_line(ppo_run, tmp_path, args, message):
+    args = [str(tmp_path / a) if a.startswith("policy") else a for a in args]
+    result = script(str(ROOT / "export.py"), str(ppo_run / "model.zip"), *args)
+    assert result.returncode == 2 and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
