@@ -75,6 +75,7 @@ def test_saved_config_reproduces_the_settings(ppo_run):
     out, _ = ppo_run
     config = yaml.safe_load((out / "config.yml").read_text())
     assert config["algo"] == "ppo" and config["env_id"] == "Segway-v0" and config["seed"] == 0
+    assert __import__("re").fullmatch(r"[0-9a-f]{40}(-dirty)?|unknown", config["commit"])  # the code it ran
     hp = config["hyperparams"]
     assert hp["n_timesteps"] == 2048 and hp["n_envs"] == 4 and hp["n_steps"] == 256
     from stable_baselines3 import PPO

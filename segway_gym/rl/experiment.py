@@ -28,6 +28,7 @@ import io
 import os
 import pickle
 import signal
+import subprocess
 import sys
 import time
 import warnings
@@ -178,8 +179,25 @@ def new_config(algo: str | None, env_id: str | None, env_kwargs: list[str], seed
         "threads": threads,
         "hyperparams": hyperparams,
         "segway_gym_version": segway_gym.__version__,
+        "commit": source_commit(),
         "command": command,
     }
+
+
+def source_commit() -> str:
+    """The commit of the checkout this package runs from, with ``-dirty`` when it has uncommitted changes;
+    ``unknown`` for an installed package (no checkout of its own)."""
+    root = Path(__file__).resolve().parent.parent.parent  # the checkout of an editable install
+    if not (root / ".git").exists():  # not a checkout (site-packages may sit inside someone else's)
+        return "unknown"
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return f"{head}-dirty" if dirty else head
 
 
 def replay_source(path: Path) -> dict | None:

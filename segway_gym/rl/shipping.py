@@ -11,30 +11,17 @@ tests repeat, so that a change to the env that breaks a shipped agent fails CI.
 from __future__ import annotations
 
 import json
-import subprocess
 import tempfile
 from pathlib import Path
 
 from segway_gym import pretrained
 from segway_gym.rl import models, runs
+from segway_gym.rl.experiment import source_commit
 
 REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr", "rms_tilt",
             "max_abs_x", "settling_time")
 CHECK_MARGIN = 0.05
 """How much dearer than when it shipped (relative cost to LQR) the check lets an agent become."""
-
-
-def commit() -> str:
-    """The commit of the working tree, with ``-dirty`` when it has uncommitted changes (``unknown`` outside git)."""
-    root = Path(__file__).resolve().parent.parent.parent
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return f"{head}-dirty" if dirty else head
 
 
 def zip_timesteps(path: Path) -> int | None:
@@ -71,7 +58,8 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
     entry = {
         "file": relative.as_posix(),
         "training": {"algo": algo, "env_id": env_id, "seed": config.get("seed"), "steps": zip_timesteps(model_path),
-                     "model": model_path.name, "command": config.get("command"), "commit": commit(),
+                     "model": model_path.name, "command": config.get("command"),
+                     "commit": config.get("commit") or source_commit(),
                      "config": config.get("hyperparams"), "env_kwargs": config.get("env_kwargs") or {}},
         "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in REPORTED}},
         "check": {"episodes": check_episodes, "seed": check_seed, "success_rate": check["success_rate"],

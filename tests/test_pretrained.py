@@ -1,0 +1,68 @@
+"""The shipped agents: pickle-free, documented by their manifest, and still as good as it says."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import segway_gym
+from segway_gym import pretrained
+from segway_gym.control.evaluation import score_against_lqr
+from segway_gym.envs import registration
+from segway_gym.export import ExportError
+
+ROOT = Path(__file__).resolve().parent.parent
+AGENTS = pretrained.available()
+
+
+def test_every_registered_env_ships_ppo_and_sac():
+    assert {("Segway-v0", "ppo"), ("Segway-v0", "sac")} <= set(AGENTS)
+    assert {env_id for env_id, _ in AGENTS} <= set(registration.ENV_IDS)
+
+
+@pytest.mark.parametrize(("env_id", "algo"), AGENTS)
+def test_manifest_says_how_each_was_trained(env_id, algo):
+    entry = pretrained.entry(env_id, algo)
+    training = entry["training"]
+    assert training["algo"] == algo and training["env_id"] == env_id
+    assert isinstance(training["seed"], int) and training["steps"] > 0
+    assert len(training["commit"].split("-")[0]) == 40 and not training["commit"].endswith("dirty")
+    assert training["config"]["policy"] and training["command"].startswith("train.py")
+    path = pretrained.path(env_id, algo)
+    assert path.stat().st_size < 100_000  # a few tens of KB
+    with np.load(path, allow_pickle=False) as data:  # plain arrays: no pickle needed, none allowed
+        assert "metadata" in data.files
+    policy = pretrained.load(env_id, algo)
+    assert policy.metadata["env_id"] == env_id and policy.metadata["algo"] == algo
+
+
+@pytest.mark.parametrize(("env_id", "algo"), AGENTS)
+def test_each_agent_still_meets_its_stated_figures(env_id, algo):
+    entry, policy = pretrained.entry(env_id, algo), pretrained.load(env_id, algo)
+    check = entry["check"]
+    task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
+    measured = score_against_lqr(policy, task, check["episodes"], check["seed"])
+    assert measured["success_rate"] >= check["success_rate"]
+    assert measured["cost_ratio_to_lqr"] <= check["max_cost_ratio_to_lqr"]
+    assert entry["figures"]["success_rate"] == 1.0  # what the README states for each
+
+
+def test_unknown_agents_are_one_line_errors():
+    with pytest.raises(ExportError, match="no pretrained 'dqn' agent for 'Segway-v0'; shipped: Segway-v0/ppo"):
+        pretrained.load("Segway-v0", "dqn")
+    assert pretrained.parse("pretrained:ppo") == ("Segway-v0", "ppo")
+    assert pretrained.parse("pretrained:SegwayRobust-v0/sac") == ("SegwayRobust-v0", "sac")
+    assert segway_gym.pretrained is pretrained
+
+
+def test_evaluate_py_scores_a_shipped_agent_without_torch():
+    """pretrained:ppo runs in a process where torch cannot be imported at all."""
+    code = ("import sys; sys.modules['torch'] = None; sys.modules['stable_baselines3'] = None; "
+            "from segway_gym.cli.evaluate import main; "
+            "sys.exit(main(['pretrained:ppo', 'lqr', '--episodes', '4', '--no-plots']))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300,
+                            env={"PATH": "/usr/bin:/bin", "SDL_VIDEODRIVER": "dummy"})
+    assert result.returncode == 0, result.stderr
+    assert "pretrained-ppo" in result.stdout and "100%" in result.stdout
