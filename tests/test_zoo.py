@@ -197,3 +197,42 @@ def test_rl_zoo_trains_with_the_packaged_file(algo, tmp_path):
     run = tmp_path / algo / "Segway-v0_1"
     assert (run / "Segway-v0.zip").is_file()
     assert (run / "Segway-v0" / "config.yml").is_file()
+
+
+# Gymnasium's checker warns about any wrapper at all; every other warning still fails.
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version")
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_wrapped_training_env_passes_the_checkers(algo):
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    wrap = wrapper_class(load_hyperparams(algo, "Segway-v0")["env_wrapper"])
+    gym_check_env(wrap(gym.make("Segway-v0")), skip_render_check=True)
+    sb3_check_env(wrap(gym.make("Segway-v0")), warn=True)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_wrapped_training_env_pickles_and_deep_copies(algo):
+    import copy
+    import pickle
+
+    from segway_gym.control.baselines import baseline
+
+    lqr = baseline("lqr", {})
+    env = wrapper_class(load_hyperparams(algo, "Segway-v0")["env_wrapper"])(gym.make("Segway-v0"))
+    obs, _ = env.reset(seed=2)
+    obs = env.step(lqr(obs[None])[0])[0]
+    for twin in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        state = obs
+        for _ in range(300):  # past the shortened limit: the copy keeps it
+            action = lqr(state[None])[0]
+            a, b = env.step(action), twin.step(action)
+            np.testing.assert_array_equal(a[0], b[0])
+            assert a[1:4] == b[1:4]
+            state = a[0]
+            if a[2] or a[3]:
+                break
+        assert a[3] and not a[2]  # truncated at 250, balancing
+        obs, _ = env.reset(seed=2)
+        obs = env.step(lqr(obs[None])[0])[0]

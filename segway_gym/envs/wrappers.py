@@ -23,7 +23,7 @@ from segway_gym.envs.actions import validate_single
 from segway_gym.envs.reward import RewardWeights, cost_terms, reward_from_cost, total_cost
 
 
-class ShapedReward(gym.Wrapper):
+class ShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The env's reward with some weights changed, exactly as if the env had been made with them.
 
     The reward is recomputed from the true state after the step and the clipped
@@ -42,7 +42,8 @@ class ShapedReward(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, **weights: float):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, **weights)  # env.spec records the wrapper (gym.make_vec)
+        gym.Wrapper.__init__(self, env)
         unknown = set(weights) - {f.name for f in dataclasses.fields(RewardWeights)}
         if unknown:
             raise TypeError(f"ShapedReward: unexpected weight(s) {', '.join(sorted(unknown))}")
@@ -56,7 +57,7 @@ class ShapedReward(gym.Wrapper):
         return obs, reward_from_cost(total_cost(terms), self.weights), terminated, truncated, info
 
 
-class ShorterEpisodes(gym.Wrapper):
+class ShorterEpisodes(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Episodes cut at ``max_episode_steps`` by the env's own ``TimeLimit``, which this shortens.
 
     SB3 (and so RL Zoo) puts its ``Monitor`` around the env that ``gym.make``
@@ -73,7 +74,8 @@ class ShorterEpisodes(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, max_episode_steps: int):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, max_episode_steps=max_episode_steps)
+        gym.Wrapper.__init__(self, env)
         if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1:
             raise ValueError(f"ShorterEpisodes: max_episode_steps must be a positive integer, "
                              f"got {max_episode_steps!r}")

@@ -93,13 +93,9 @@ def _actor(policy) -> tuple[object, list[tuple], str]:
         extractor, tanh = policy.actor.features_extractor, False
     else:
         raise ExportError(f"policy {type(policy).__name__} cannot be exported (PPO, A2C, SAC and TD3 policies can)")
-    if tanh:
-        post = "tanh_rescale" if policy.squash_output else None
-        if post is None:
-            raise ExportError("a tanh-squashed distribution without squash_output is not SB3's convention")
-    else:
-        post = "rescale" if policy.squash_output else "clip"
-    return extractor, layers, post
+    if tanh and not policy.squash_output:
+        raise ExportError("a tanh-squashed distribution without squash_output is not SB3's convention")
+    return extractor, layers, "tanh_rescale" if tanh else ("rescale" if policy.squash_output else "clip")
 
 
 def from_sb3(model, vecnormalize=None, **metadata) -> ExportedPolicy:

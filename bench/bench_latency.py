@@ -1,0 +1,107 @@
+"""Time per call of one policy on one observation: SB3 predict, onnxruntime, the numpy forward, compiled C.
+
+    python bench/bench_latency.py runs/demo/best_model.zip [--calls 20000]
+
+The model is exported to each format in a temporary folder. "C (ctypes)" calls the
+compiled function from Python, so it includes ctypes' own overhead; "C (native)"
+is a C loop timing the function itself, as a controller's firmware would call it.
+Each time is the median of five runs; the budget is a 100 Hz control loop's 10 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BUDGET_S = 0.010
+NATIVE_MAIN = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "policy.h"
+int main(int argc, char **argv) {
+    long calls = argc > 1 ? atol(argv[1]) : 1000000;
+    float obs[SEGWAY_POLICY_OBS_SIZE] = {0.01f, 0.02f, -0.03f, 0.04f}, action[SEGWAY_POLICY_ACTION_SIZE];
+    volatile float sink = 0.0f;
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (long i = 0; i < calls; ++i) {
+        obs[0] = (float)(i % 100) * 1e-3f;  /* a new observation each call: nothing to hoist */
+        segway_policy(obs, action);
+        sink += action[0];
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("%.9f\n", ((t1.tv_sec - t0.tv_sec) + (t1.tv_nsec - t0.tv_nsec) * 1e-9) / calls);
+    return sink == 12345.0f;
+}
+"""
+
+
+def per_call(function, calls: int, repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            function()
+        times.append((time.perf_counter() - start) / calls)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", help="an SB3 model .zip in its run folder")
+    parser.add_argument("--calls", type=int, default=20_000, help="calls per timing run (default 20000)")
+    args = parser.parse_args()
+
+    import torch
+
+    from segway_gym.export import load_policy
+    from segway_gym.rl import models
+    from segway_gym.rl.export import export_model
+
+    torch.set_num_threads(1)
+    folder = Path(tempfile.mkdtemp())
+    for suffix in (".npz", ".onnx", ".c"):
+        export_model(args.model, folder / f"policy{suffix}")
+    loaded = models.load_model(args.model, {})
+    obs = np.array([[0.01, 0.02, -0.03, 0.04]], dtype=np.float32)
+    single = obs[0]
+    numpy_policy, onnx_policy = load_policy(folder / "policy.npz"), load_policy(folder / "policy.onnx")
+    rows = [
+        ("SB3 predict (torch)", per_call(lambda: loaded.model.predict(single, deterministic=True), args.calls // 4)),
+        ("onnxruntime", per_call(lambda: onnx_policy(obs), args.calls)),
+        ("numpy forward (.npz)", per_call(lambda: numpy_policy(single), args.calls)),
+    ]
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler:
+        subprocess.run([compiler, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(folder / "policy.so"),
+                        str(folder / "policy.c"), "-lm"], check=True)
+        function = ctypes.CDLL(str(folder / "policy.so")).segway_policy
+        pointer = ctypes.POINTER(ctypes.c_float)
+        out = np.zeros(1, dtype=np.float32)
+        o, a = single.ctypes.data_as(pointer), out.ctypes.data_as(pointer)
+        rows.append(("C (ctypes)", per_call(lambda: function(o, a), args.calls)))
+        (folder / "main.c").write_text(NATIVE_MAIN)
+        subprocess.run([compiler, "-std=c99", "-D_POSIX_C_SOURCE=199309L", "-O2", "-o", str(folder / "bench"),
+                        str(folder / "main.c"), str(folder / "policy.c"), "-lm"], check=True)
+        native = [float(subprocess.run([str(folder / "bench"), "1000000"], capture_output=True, text=True,
+                                       check=True).stdout) for _ in range(5)]
+        rows.append(("C (native)", statistics.median(native)))
+    print(f"| {'policy call (one observation)':<32} | {'time per call':>14} | {'share of 10 ms':>14} |")
+    print(f"|{'-' * 34}|{'-' * 15}:|{'-' * 15}:|")
+    for name, seconds in rows:
+        shown = f"{seconds * 1e6:.2f} µs" if seconds >= 1e-6 else f"{seconds * 1e9:.0f} ns"
+        print(f"| {name:<32} | {shown:>14} | {seconds / BUDGET_S:>13.4%} |")
+    shutil.rmtree(folder)
+
+
+if __name__ == "__main__":
+    main()
