@@ -14,7 +14,7 @@ import segway_gym
 from segway_gym.envs.wrappers import ShapedReward, ShorterEpisodes, as_env_kwargs, wrapper_class
 from segway_gym.rl.hyperparams import (
     HYPERPARAMS_DIR,
-    SCRIPT_SECTION,
+    SECTIONS,
     ConfigError,
     algorithm_kwargs,
     complete,
@@ -41,7 +41,7 @@ def test_packaged_files_hold_only_what_rl_zoo_passes_on(path):
     data = yaml.safe_load(path.read_text())
     accepted = set(__import__("inspect").signature(algorithm_class(path.stem).__init__).parameters)
     for env_id, hyperparams in data.items():
-        if env_id == SCRIPT_SECTION:
+        if env_id in SECTIONS:
             continue
         assert env_id in gym.registry
         assert set(hyperparams) - ZOO_KEYS <= accepted, path

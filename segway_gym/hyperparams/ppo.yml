@@ -29,3 +29,22 @@ Segway-v0: &segway
 # The same configuration, not tuned for the robust env: its best model balances every episode at
 # 1.09x LQR's cost (seed 3), but late in training it can fall apart, so keep the best model.
 SegwayRobust-v0: *segway
+
+# tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a
+# hyperparameter, a key inside a mapping (policy_kwargs.log_std_init), or an argument of an
+# env_wrapper entry (env_wrapper.ShapedReward.position_weight). {low, high} is a float range
+# (log: true for a log scale; integer bounds give integers), {choices: [...]} a categorical,
+# and schedule: linear turns the value v into lin_v. Centred on the configuration above.
+search:
+  Segway-v0: &ppo_search
+    learning_rate: {low: 3.0e-4, high: 3.0e-3, log: true, schedule: linear}
+    n_steps: {choices: [128, 256, 512]}
+    batch_size: {choices: [128, 256, 512]}
+    n_epochs: {choices: [5, 10, 20]}
+    gamma: {choices: [0.99, 0.995, 0.998]}
+    gae_lambda: {low: 0.9, high: 0.99}
+    clip_range: {choices: [0.1, 0.2, 0.3]}
+    policy_kwargs.log_std_init: {low: -2.0, high: 0.0}
+    env_wrapper.ShapedReward.position_weight: {low: 0.1, high: 3.0, log: true}
+    env_wrapper.ShapedReward.velocity_weight: {low: 0.1, high: 3.0, log: true}
+  SegwayRobust-v0: *ppo_search

@@ -30,3 +30,14 @@ Segway-v0:
 train.py:
   Segway-v0:
     eval_freq: 2000   # SAC peaks and then drifts within 30k steps: evaluate often, keep the best
+
+# tune.py's search space (see ppo.yml for the format), centred on the configuration above.
+search:
+  Segway-v0:
+    learning_rate: {low: 3.0e-4, high: 3.0e-3, log: true}
+    batch_size: {choices: [128, 256, 512]}
+    tau: {low: 0.005, high: 0.05, log: true}
+    gamma: {choices: [0.98, 0.99, 0.995]}
+    gradient_steps: {choices: [1, 2, 4]}
+    env_wrapper.ShapedReward.position_weight: {low: 0.3, high: 10.0, log: true}
+    env_wrapper.ShapedReward.velocity_weight: {low: 0.3, high: 10.0, log: true}

@@ -134,12 +134,14 @@ class RunLock:
 def new_config(algo: str | None, env_id: str | None, env_kwargs: list[str], seed: int | None, vec_env: str,
                device: str, threads: int, hyperparams_path: Path | None, overrides: list[str],
                timesteps: int | None = None, n_envs: int | None = None, eval_freq: int | None = None,
-               eval_episodes: int | None = None, command: str = "") -> dict:
+               eval_episodes: int | None = None, command: str = "",
+               edit: Callable[[dict], None] | None = None) -> dict:
     """The full, reproducible configuration of a new run from train.py's options.
 
     ``hyperparams_path`` is a hyperparameter file keyed by env id, or a run's own
     config.yml: then the run is replayed (its algorithm, env, env settings, seed
-    and hyperparameters), with whatever the options give on top.
+    and hyperparameters), with whatever the options give on top. ``edit`` changes the checked
+    hyperparameters in place before they are checked again (tune.py's sampled values).
     """
     import gymnasium as gym
 
@@ -169,6 +171,9 @@ def new_config(algo: str | None, env_id: str | None, env_kwargs: list[str], seed
         if value is not None:
             hyperparams[key] = value
     hyperparams = complete(hyperparams, algo)
+    if edit is not None:
+        edit(hyperparams)
+        hyperparams = complete(hyperparams, algo)
     return {
         "algo": algo,
         "env_id": env_id,
@@ -454,9 +459,11 @@ class StopOnSignal:
             signal.signal(sig, handler)
 
 
-def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal):
+def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
+                  on_evaluation: Callable[[dict], bool] | None = None):
     """One SB3 callback: evaluations against LQR with the best-model record, rolling and periodic
-    checkpoints, and the stop flag of a signal."""
+    checkpoints, and the stop flag of a signal. ``on_evaluation(row)`` returning False stops the run early
+    (``callback.stopped_early``): tune.py's pruning."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     hp, env_kwargs = config["hyperparams"], task_kwargs(config)
@@ -473,6 +480,7 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal):
             self.history: list[dict] = []
             self.started = time.time()
             self.stopped_by_signal = False
+            self.stopped_early = False
             self.keep_buffer = True
 
         def vecnormalize(self):
@@ -498,8 +506,11 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal):
         def _on_step(self) -> bool:
             if self.num_timesteps - self.last_eval >= hp["eval_freq"]:
                 self.last_eval = self.num_timesteps
-                self.evaluate()
+                row = self.evaluate()
                 self.checkpoint(runs.ROLLING)
+                if on_evaluation is not None and not on_evaluation(row):
+                    self.stopped_early = True
+                    return False
             if self.num_timesteps - self.last_checkpoint >= hp["checkpoint_freq"]:
                 self.last_checkpoint = self.num_timesteps
                 self.checkpoint(runs.PERIODIC)
@@ -549,8 +560,13 @@ def resume_point(folder: RunFolder, config: dict, segment: int, say: Callable[[s
 
 
 def run(config: dict | None, out: Path | None, resume: Path | None = None, timesteps: int | None = None,
-        progress_bar: bool = True, say: Callable[[str], None] = print) -> tuple[dict, Path, Any]:
+        progress_bar: bool = True, say: Callable[[str], None] = print,
+        on_evaluation: Callable[[dict], bool] | None = None) -> tuple[dict, Path, Any]:
     """Train a new run (``config`` into ``out``) or resume one (``resume``); returns (config, folder, callback).
+
+    The callback is None when a signal stopped the run (it checkpointed first). ``on_evaluation`` sees each
+    periodic evaluation's row; returning False ends the run there (``callback.stopped_early``), with its
+    final model saved as for a finished run.
 
     Raises ConfigError for what the user can fix; any other error is a crash, after which ``--resume``
     continues from the newest checkpoint.
@@ -586,7 +602,7 @@ def run(config: dict | None, out: Path | None, resume: Path | None = None, times
             say(f"the run has done {done} steps, as many as its n_timesteps ({hp['n_timesteps']}): nothing to train; "
                 f"--timesteps N continues it to N")
         with StopOnSignal() as stopper:
-            callback = make_callback(folder, config, stopper)
+            callback = make_callback(folder, config, stopper, on_evaluation)
             if resume is None:
                 callback.init_callback(model)
                 callback.checkpoint()  # step 0: a run killed before its first evaluation can be resumed

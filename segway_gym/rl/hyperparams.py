@@ -43,6 +43,12 @@ SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eva
                "train_env_kwargs", "env_wrapper", "env_kwargs", "noise_type", "noise_std")
 SCRIPT_SECTION = "train.py"
 """The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
+TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "train_env_kwargs")
+"""The keys of :data:`SCRIPT_KEYS` that RL Zoo does not know: a file RL Zoo reads keeps them in its train.py
+section."""
+SEARCH_SECTION = "search"
+"""The top-level key that holds tune.py's search spaces, keyed by env id (segway_gym.rl.tuning)."""
+SECTIONS = (SCRIPT_SECTION, SEARCH_SECTION)
 UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs")
 DEFAULTS = {"policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 1, "eval_freq": 10_000, "eval_episodes": 20,
             "checkpoint_freq": 50_000}
@@ -81,8 +87,9 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping keyed by env id")
-    if env_id not in data:
-        raise ConfigError(f"{path}: has no hyperparameters for {env_id!r} (it has {', '.join(map(str, data))})")
+    if env_id not in data or env_id in SECTIONS:
+        env_ids = [str(key) for key in data if key not in SECTIONS]
+        raise ConfigError(f"{path}: has no hyperparameters for {env_id!r} (it has {', '.join(env_ids)})")
     if not isinstance(data[env_id], dict):
         raise ConfigError(f"{path}: the hyperparameters for {env_id!r} must be a mapping, "
                           f"got {type(data[env_id]).__name__} {data[env_id]!r}")
