@@ -1,6 +1,12 @@
 """Train each algorithm over several seeds, then score the best models against LQR.
 
-    python bench/bench_training.py [--algos ppo sac] [--seeds 0 1 2] [--out bench_results/training]
+    python bench/bench_training.py [--algos ppo sac] [--seeds 3 4 5] [--workers 2] [--out bench_results/training]
+    python bench/bench_training.py --algos ppo --hyperparams tune/ppo/best.yml --out bench_results/ppo-tuned
+
+Each algorithm's seeds run as a seed sweep of tune.py (one trial per seed, in
+OUT/ALGO/), so --workers K trains K seeds at once, and several machines can share
+the sweep (tune.py --storage). The default seeds, 3-5, are ones that no tuning
+used (the packaged configurations were tuned on seeds 0-2).
 
 For each run: the env steps and wall time until the periodic evaluation (20
 fixed-seed episodes) first meets the bar (100% success, return >= 0.99 x LQR,
@@ -37,20 +43,36 @@ def meets_bar(row: dict) -> bool:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[3, 4, 5])
+    parser.add_argument("--workers", type=int, default=1, help="seeds trained at once (tune.py --workers)")
+    parser.add_argument("--hyperparams", type=Path, help="hyperparameter file (one algorithm only; default: the "
+                                                         "packaged one)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
     parser.add_argument("--out", type=Path, default=Path("bench_results/training"))
     parser.add_argument("--reuse", action="store_true", help="report on runs already in --out instead of retraining")
     args = parser.parse_args()
+    if args.hyperparams and len(args.algos) != 1:
+        parser.error("--hyperparams is one algorithm's file: give one --algos")
+    from segway_gym.rl.tuning import Study, sweep_runs
+
     args.out.mkdir(parents=True, exist_ok=True)
     rows, curves, lqr_returns = [], {}, []
     for algo in args.algos:
+        sweep = Study(algo=algo, env_id="Segway-v0", name=f"bench-{algo}", out=args.out / algo,
+                      trials=len(args.seeds), seeds=args.seeds, hyperparams_path=args.hyperparams,
+                      threads=args.threads)
+        if not args.reuse:
+            shutil.rmtree(sweep.out, ignore_errors=True)  # this script's own output: fresh runs each time
+        command = [sys.executable, str(ROOT / "tune.py"), "--algo", algo, "--seeds", *map(str, args.seeds),
+                   "--study", sweep.name, "--out", str(sweep.out), "--workers", str(args.workers),
+                   "--threads", str(args.threads)]
+        if args.hyperparams:
+            command += ["--hyperparams", str(args.hyperparams)]
+        subprocess.run(command, check=True)  # with --reuse, this finishes only what is missing
+        run_dirs = sweep_runs(sweep)
         for seed in args.seeds:
-            run_dir = args.out / f"{algo}_seed{seed}"
+            run_dir = run_dirs[seed]
             reuse = args.reuse and (run_dir / "eval" / "results.json").is_file()
-            if not reuse:
-                shutil.rmtree(run_dir, ignore_errors=True)  # this script's own output: a fresh run each time
-                subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", algo, "--seed", str(seed),
-                                "--out", str(run_dir), "--no-progress"], check=True)
             with open(run_dir / "evaluations.csv") as handle:
                 history = list(csv.DictReader(handle))
             steps = np.array([float(r["timesteps"]) for r in history])
@@ -67,7 +89,7 @@ def main() -> None:
             results = json.loads((run_dir / "eval" / "results.json").read_text())
             best = results["policies"]["best_model"]
             rows.append({
-                "algo": algo, "seed": seed,
+                "algo": algo, "seed": seed, "run_dir": str(run_dir),
                 "steps_to_bar": int(first["timesteps"]) if first else None,
                 "wall_s_to_bar": float(first["wall_time_s"]) if first else None,
                 "steps": int(history[-1]["timesteps"]), "wall_s": float(history[-1]["wall_time_s"]),
@@ -84,6 +106,7 @@ def main() -> None:
                      f"{r['return_ratio']:.4f} | {r['cost_ratio']:.2f} |")
     table = "\n".join(lines)
     (args.out / "training.md").write_text(table + "\n")
+    (args.out / "training.json").write_text(json.dumps(rows, indent=2) + "\n")
     print(table)
 
     # Top: return, the task's own score. Bottom: cost per step over LQR's, log scale, where the
@@ -107,7 +130,8 @@ def main() -> None:
                 ax.set_xlabel("env steps")
             else:
                 ax.axhline(float(np.mean(lqr_returns)), color="black", linestyle="--", label="LQR (same starts)")
-                ax.set_title(f"{algo.upper()} on Segway-v0")
+                named = f" ({args.hyperparams.name})" if args.hyperparams else ""
+                ax.set_title(f"{algo.upper()} on Segway-v0{named}")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3, which="both" if row else "major")
             ax.legend(loc="upper right" if row else "lower right")

@@ -1,6 +1,6 @@
 """What discounting and shaped weights cost: the LQR gain optimal for (weights, gamma), scored on the default cost.
 
-    python bench/discounted_lqr.py
+    python bench/discounted_lqr.py [--weights 3.0 0.28 --gammas 0.998]
 
 The discounted problem is LQR on sqrt(gamma)·(Ad, Bd). Each gain runs on evaluate.py's 100 starts
 (seed 0) and its cost per step is divided by the default, undiscounted LQR's. This is the best a
@@ -8,6 +8,8 @@ policy trained with those weights and that gamma can hope for on Segway-v0's own
 """
 
 from __future__ import annotations
+
+import argparse
 
 import numpy as np
 import scipy.linalg
@@ -24,17 +26,23 @@ def discounted_gain(design, gamma: float) -> np.ndarray:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--weights", nargs=2, type=float, action="append", metavar=("POSITION", "VELOCITY"),
+                        help="a pair of shaped weights (repeatable; default 0.1, 1 and 3 for both)")
+    parser.add_argument("--gammas", nargs="+", type=float, default=[0.98, 0.99, 0.995, 0.998, 1.0])
+    args = parser.parse_args()
+    pairs = args.weights or [(w, w) for w in (0.1, 1.0, 3.0)]
     starts = evaluation.start_states({}, 100, 0)
 
     def cost(gain) -> float:
         return evaluation.summarize(evaluation.rollout(LinearStateFeedback(gain), {}, starts))["mean_cost"]
 
     reference = cost(lqr_design().gain)
-    print("| position, velocity weight | gamma | cost / LQR on the default cost |\n|---|---|---|")
-    for weight in (0.1, 1.0, 3.0):
-        design = lqr_design(SegwayTask.from_kwargs(position_weight=weight, velocity_weight=weight))
-        for gamma in (0.98, 0.99, 0.995, 1.0):
-            print(f"| {weight} | {gamma} | {cost(discounted_gain(design, gamma)) / reference:.3f} |")
+    print("| position weight | velocity weight | gamma | cost / LQR on the default cost |\n|---|---|---|---|")
+    for position, velocity in pairs:
+        design = lqr_design(SegwayTask.from_kwargs(position_weight=position, velocity_weight=velocity))
+        for gamma in args.gammas:
+            print(f"| {position} | {velocity} | {gamma} | {cost(discounted_gain(design, gamma)) / reference:.3f} |")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import optuna
 import pytest
 import yaml
 
+from segway_gym.rl import runs
 from segway_gym.rl.hyperparams import ConfigError, complete, load_hyperparams
 from segway_gym.rl.tuning import (
     Study,
@@ -236,10 +237,11 @@ def test_a_killed_worker_loses_only_its_trial_and_ctrl_c_resumes(tmp_path):
     assert len(complete_trials) == 4 and set(names) <= {"COMPLETE", "FAIL"}
     retries = [t for t in study.trials if "retry_of" in t.user_attrs]
     assert retries and all(t.user_attrs["resume_from"] for t in retries)
-    for trial in retries:  # the retry continued the failed trial's run folder
+    for trial in retries:  # the retry continued the failed trial's run folder, where it had a checkpoint
         failed = study.trials[trial.user_attrs["retry_of"]]
         assert failed.state.name == "FAIL" and trial.params == failed.params
-        assert trial.user_attrs["run_dir"] == failed.user_attrs["run_dir"]
+        if trial.user_attrs["run_dir"] != failed.user_attrs["run_dir"]:  # killed before its first checkpoint:
+            assert not runs.checkpoints(Path(failed.user_attrs["run_dir"]))  # the retry starts in a folder of its own
 
 
 # PostgreSQL --------------------------------------------------------------------------------------------------
