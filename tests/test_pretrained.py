@@ -66,3 +66,13 @@ def test_evaluate_py_scores_a_shipped_agent_without_torch():
                             env={"PATH": "/usr/bin:/bin", "SDL_VIDEODRIVER": "dummy"})
     assert result.returncode == 0, result.stderr
     assert "pretrained-ppo" in result.stdout and "100%" in result.stdout
+
+
+@pytest.mark.parametrize(("env_id", "algo"), AGENTS)
+def test_each_agent_was_trained_with_the_packaged_config(env_id, algo):
+    """A change to a hyperparameter file either retrains and reships its agent or keeps its values for it."""
+    from segway_gym.rl.experiment import new_config
+
+    training = pretrained.entry(env_id, algo)["training"]
+    packaged = new_config(algo, env_id, [], training["seed"], "batched", "cpu", 1, None, [])["hyperparams"]
+    assert packaged == training["config"]
