@@ -177,9 +177,10 @@ def evaluate(args) -> dict:
     }
     print_table(results)
     if args.out is not None:
+        maps = None if args.no_plots else regions_of_attraction(resolved, env_kwargs, args, results)
         write_results(results, args.out)
-        if not args.no_plots:
-            write_plots(resolved, {n: rollouts[n] for n in resolved}, env_kwargs, args)
+        if maps is not None:
+            write_plots({n: rollouts[n] for n in resolved}, maps, args)
         if args.video:
             write_videos(resolved, env_kwargs, starts[0], args.out)
         print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir() if p.is_file()))} to {args.out}/")
@@ -284,18 +285,39 @@ def write_results(results: dict, out: Path) -> None:
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
 
-def write_plots(resolved, rollouts, env_kwargs, args) -> None:
-    from segway_gym.control import evaluation, plotting
+def regions_of_attraction(resolved, env_kwargs, args, results: dict) -> dict:
+    """Each policy's map over (phi0, phi_dot0), with the linear estimate and, where it is known for this task
+    and grid, the physical limit (segway_gym.control.reachability); their fractions go into ``results``."""
+    from segway_gym.control import evaluation, reachability
     from segway_gym.envs.task import SegwayTask
 
-    plotting.trajectories(rollouts, episode=0, path=args.out / "trajectories.png")
-    plotting.returns(rollouts, args.out / "returns.png")
-    tilt_limit = SegwayTask.from_kwargs(**env_kwargs).tilt_limit
-    tilts = np.linspace(-tilt_limit, tilt_limit, args.roa_grid)
+    task = SegwayTask.from_kwargs(**env_kwargs)
+    tilts = np.linspace(-task.tilt_limit, task.tilt_limit, args.roa_grid)
     rates = np.linspace(-args.roa_max_rate, args.roa_max_rate, args.roa_grid)
     maps = {name: evaluation.region_of_attraction(policy, env_kwargs, tilts, rates, seed=args.seed)
             for name, policy in resolved.items()}
-    plotting.regions_of_attraction(maps, tilts, rates, args.out / "region_of_attraction.png")
+    linear = reachability.linear_bound(task, tilts, rates)
+    limit = reachability.packaged_limit(task, tilts, rates)
+    results["roa"] = {"tilts": [float(tilts[0]), float(tilts[-1]), len(tilts)],
+                      "tilt_rates": [float(rates[0]), float(rates[-1]), len(rates)],
+                      "linear_bound_fraction": float(linear.mean()),
+                      "limit_fraction": None if limit is None else limit.fraction}
+    for name, covered in maps.items():
+        results["policies"][name]["roa_fraction"] = float(covered.mean())
+        if limit is not None:
+            results["policies"][name]["roa_fraction_of_limit"] = float((covered & limit.recoverable).sum()
+                                                                       / max(limit.recoverable.sum(), 1))
+    return {"tilts": tilts, "rates": rates, "maps": maps, "linear": linear,
+            "limit": None if limit is None else limit.recoverable}
+
+
+def write_plots(rollouts, maps: dict, args) -> None:
+    from segway_gym.control import plotting
+
+    plotting.trajectories(rollouts, episode=0, path=args.out / "trajectories.png")
+    plotting.returns(rollouts, args.out / "returns.png")
+    plotting.regions_of_attraction(maps["maps"], maps["tilts"], maps["rates"], args.out / "region_of_attraction.png",
+                                   linear=maps["linear"], limit=maps["limit"])
 
 
 def write_videos(resolved, env_kwargs, start, out: Path, every: int = 4) -> None:

@@ -54,19 +54,35 @@ def returns(rollouts: dict[str, Rollouts], path: Path) -> None:
 
 
 def regions_of_attraction(maps: dict[str, np.ndarray], tilts: np.ndarray, tilt_rates: np.ndarray,
-                          path: Path) -> None:
-    """Success over the grid of initial (phi0, phi_dot0), one panel per policy."""
+                          path: Path, linear: np.ndarray | None = None, limit: np.ndarray | None = None) -> None:
+    """Success over the grid of initial (phi0, phi_dot0), one panel per policy, with the outlines of the
+    linear estimate and the physical limit (segway_gym.control.reachability) where given."""
+    from matplotlib.lines import Line2D
+
     names = list(maps)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.2), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False, sharey=True)
     extent = (tilts[0], tilts[-1], tilt_rates[0], tilt_rates[-1])
+    outlines = [(mask, style, label) for mask, style, label in
+                ((limit, dict(colors="black", linewidths=1.8), "physical limit (proven recoverable)"),
+                 (linear, dict(colors="navy", linewidths=1.4, linestyles="--"), "linear estimate"))
+                if mask is not None and mask.any() and not mask.all()]
     for ax, name in zip(axes[0], names, strict=True):
         ax.imshow(maps[name], origin="lower", extent=extent, aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
                   interpolation="nearest")
-        ax.set_title(f"{name}: {maps[name].mean():.0%} of the grid balanced")
+        for mask, style, _ in outlines:
+            ax.contour(tilts, tilt_rates, mask.astype(float), levels=[0.5], **style)
+        title = f"{name}: {maps[name].mean():.0%} of the grid"
+        if limit is not None and limit.any():
+            title += f"\n{(maps[name] & limit).sum() / limit.sum():.0%} of the limit"
+        ax.set_title(title)
         ax.set_xlabel("initial tilt φ₀ (rad)")
     axes[0][0].set_ylabel("initial tilt rate φ̇₀ (rad/s)")
+    if outlines:
+        handles = [Line2D([], [], color=style["colors"], linestyle=style.get("linestyles", "-"), label=label)
+                   for _, style, label in outlines]
+        fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False)
     fig.suptitle("Region of attraction (green: balanced to the time limit, red: fell), x₀ = ẋ₀ = 0")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06 if outlines else 0, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
