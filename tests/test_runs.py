@@ -311,3 +311,24 @@ def test_the_lock_is_released_when_its_holder_dies(tmp_path):
     holder.wait()
     with RunLock(tmp_path):  # the kernel dropped the dead process's lock
         pass
+
+
+def test_a_signal_is_a_flag_that_no_bare_except_can_swallow_and_reaches_the_run():
+    from segway_gym.rl.signals import StopOnSignal
+
+    before = signal.getsignal(signal.SIGINT)
+    with StopOnSignal() as startup:
+        try:  # what a library's optional import does; a KeyboardInterrupt raised in here would be lost
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)
+        except:  # noqa: E722
+            pass
+        assert startup.received == signal.SIGINT
+        with StopOnSignal() as run:  # the run's own block starts with what start-up received
+            assert run.received == signal.SIGINT
+    with StopOnSignal() as outer:
+        with StopOnSignal():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+        assert outer.received == signal.SIGTERM  # and hands back what it received
+    assert signal.getsignal(signal.SIGINT) is before

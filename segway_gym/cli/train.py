@@ -23,6 +23,7 @@ from pathlib import Path
 from segway_gym.rl import runs
 from segway_gym.rl.hyperparams import ConfigError
 from segway_gym.rl.models import ALGORITHMS
+from segway_gym.rl.signals import StopOnSignal
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,9 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def train(args) -> int:
+def train(args, startup: StopOnSignal) -> int:
     from segway_gym.rl import experiment
 
+    if startup.received is not None:  # while torch and SB3 were imported: nothing written yet
+        print("train.py: interrupted while starting; nothing was written", file=sys.stderr)
+        return 130
     if args.threads < 1:
         raise ConfigError(f"--threads must be a positive integer, got {args.threads}")
     config = None
@@ -95,17 +99,23 @@ def summary(config, run_dir: Path, callback, seconds: float) -> None:
     console.print(f"evaluate it: python evaluate.py {run_dir / runs.BEST_MODEL} lqr --out {run_dir / 'eval'}")
 
 
+INTERRUPTED = ("train.py: interrupted while starting; a run folder that got as far as its config.yml and first "
+               "checkpoint continues with --resume")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return train(args)
-    except ConfigError as error:
-        print(f"train.py: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # before the signal handler is in place: start-up
-        print("train.py: interrupted while starting; a run folder that got as far as its config.yml and first "
-              "checkpoint continues with --resume", file=sys.stderr)
-        return 130
+    # From here on a Ctrl-C is a flag, not an exception that a library's bare except could swallow during the
+    # slow imports and set-up; the run stops at its first step, or before it starts (segway_gym.rl.signals).
+    with StopOnSignal() as startup:
+        try:
+            return train(args, startup)
+        except ConfigError as error:
+            print(f"train.py: error: {error}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:  # a second handler's: kept for callers that raise it themselves
+            print(INTERRUPTED, file=sys.stderr)
+            return 130
 
 
 if __name__ == "__main__":

@@ -27,7 +27,6 @@ import fcntl
 import io
 import os
 import pickle
-import signal
 import subprocess
 import sys
 import time
@@ -52,6 +51,7 @@ from segway_gym.rl.hyperparams import (
     resolve_policy,
 )
 from segway_gym.rl.models import ALGORITHMS, SB3Policy, algorithm_class
+from segway_gym.rl.signals import StopOnSignal
 
 EVAL_SEED_OFFSET = 10_000
 """Training evaluations draw their starts from seed EVAL_SEED_OFFSET + the run's seed: not the seeds that
@@ -438,26 +438,6 @@ def build(config: dict, folder: RunFolder, segment: int, checkpoint: Path | None
 
 
 # Training ----------------------------------------------------------------------------------------------------
-
-class StopOnSignal:
-    """Turns SIGINT/SIGTERM into a flag that the training callback checks at the next step."""
-
-    def __init__(self):
-        self.received: int | None = None
-        self._previous = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        self.received = signum
-
-    def __exit__(self, *exc):
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
 
 def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
                   on_evaluation: Callable[[dict], bool] | None = None):
