@@ -138,19 +138,15 @@ class RecoveryPlanner:
         self._lbx = np.r_[np.full(4 * (n + 1), -np.inf), np.full(n, -self.max_torque), -np.inf]
         self._ubx = np.r_[np.full(4 * (n + 1), np.inf), np.full(n, self.max_torque), np.inf]
 
-    def _simulate(self, start, torques_or_none, switch=None, sign=0.0) -> tuple[np.ndarray, np.ndarray]:
-        """The planning model's states under given torques, or under "sign·max for switch steps, then LQR"."""
-        step = self.task.dt * self.hold
+    def _guess(self, start, switch: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+        """The planning model's states and torques under "sign·max for ``switch`` steps, then LQR"."""
+        step, full = self.task.dt * self.hold, self.task.params.max_torque
         state, states, torques = tuple(float(v) for v in start), [tuple(start)], []
         for k in range(self.steps):
-            if torques_or_none is not None:
-                torque = float(torques_or_none[k])
-            elif k < switch:
+            if k < switch:
                 torque = sign * self.max_torque
-            else:
-                action = -float(self.gain @ np.asarray(state))
-                torque = max(-1.0, min(1.0, action)) * self.task.params.max_torque
-                torque = max(-self.max_torque, min(self.max_torque, torque))
+            else:  # LQR, saturated at the planner's torque limit
+                torque = max(-self.max_torque, min(self.max_torque, -float(self.gain @ np.asarray(state)) * full))
             state = physics.rk4_step(state, torque, step, self.segway)
             if not all(math.isfinite(v) and abs(v) < 1e3 for v in state):
                 state = tuple(max(-1e3, min(1e3, v)) if math.isfinite(v) else 1e3 for v in state)
@@ -171,7 +167,7 @@ class RecoveryPlanner:
         best = None
         for sign in (1.0, -1.0):
             for switch in range(0, self.steps // 2, 3):
-                states, torques = self._simulate(start, None, switch, sign)
+                states, torques = self._guess(start, switch, sign)
                 excess = self._excess(states)
                 if best is None or excess < best[0]:
                     best = (excess, states, torques)
