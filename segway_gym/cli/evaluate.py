@@ -305,8 +305,8 @@ def regions_of_attraction(resolved, env_kwargs, args, results: dict) -> dict:
     for name, covered in maps.items():
         results["policies"][name]["roa_fraction"] = float(covered.mean())
         if limit is not None:
-            results["policies"][name]["roa_fraction_of_limit"] = float((covered & limit.recoverable).sum()
-                                                                       / max(limit.recoverable.sum(), 1))
+            results["policies"][name]["roa_fraction_of_limit"] = reachability.fraction_of_limit(covered,
+                                                                                                limit.recoverable)
     return {"tilts": tilts, "rates": rates, "maps": maps, "linear": linear,
             "limit": None if limit is None else limit.recoverable}
 

@@ -99,10 +99,6 @@ def summary(config, run_dir: Path, callback, seconds: float) -> None:
     console.print(f"evaluate it: python evaluate.py {run_dir / runs.BEST_MODEL} lqr --out {run_dir / 'eval'}")
 
 
-INTERRUPTED = ("train.py: interrupted while starting; a run folder that got as far as its config.yml and first "
-               "checkpoint continues with --resume")
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     # From here on a Ctrl-C is a flag, not an exception that a library's bare except could swallow during the
@@ -113,9 +109,6 @@ def main(argv: list[str] | None = None) -> int:
         except ConfigError as error:
             print(f"train.py: error: {error}", file=sys.stderr)
             return 2
-        except KeyboardInterrupt:  # a second handler's: kept for callers that raise it themselves
-            print(INTERRUPTED, file=sys.stderr)
-            return 130
 
 
 if __name__ == "__main__":

@@ -59,6 +59,8 @@ def regions_of_attraction(maps: dict[str, np.ndarray], tilts: np.ndarray, tilt_r
     linear estimate and the physical limit (segway_gym.control.reachability) where given."""
     from matplotlib.lines import Line2D
 
+    from segway_gym.control.reachability import fraction_of_limit
+
     names = list(maps)
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.6), squeeze=False, sharey=True)
     extent = (tilts[0], tilts[-1], tilt_rates[0], tilt_rates[-1])
@@ -73,7 +75,7 @@ def regions_of_attraction(maps: dict[str, np.ndarray], tilts: np.ndarray, tilt_r
             ax.contour(tilts, tilt_rates, mask.astype(float), levels=[0.5], **style)
         title = f"{name}: {maps[name].mean():.0%} of the grid"
         if limit is not None and limit.any():
-            title += f"\n{(maps[name] & limit).sum() / limit.sum():.0%} of the limit"
+            title += f"\n{fraction_of_limit(maps[name], limit):.0%} of the limit"
         ax.set_title(title)
         ax.set_xlabel("initial tilt φ₀ (rad)")
     axes[0][0].set_ylabel("initial tilt rate φ̇₀ (rad/s)")

@@ -347,6 +347,11 @@ def recovery_limit(task: SegwayTask, tilts: np.ndarray, tilt_rates: np.ndarray, 
                     limit_key(task, tilts, tilt_rates))
 
 
+def fraction_of_limit(covered: np.ndarray, recoverable: np.ndarray) -> float:
+    """The share of the limit's recoverable starts that a map (bool, same shape) covers."""
+    return float((covered & recoverable).sum() / max(int(recoverable.sum()), 1))
+
+
 def packaged_limit(task: SegwayTask, tilts: np.ndarray, tilt_rates: np.ndarray) -> LimitMap | None:
     """The shipped limit (``bench/roa_limit.py`` writes it) if it was computed for this task and grid."""
     if not task.nominal or not LIMIT_FILE.is_file():
@@ -355,5 +360,5 @@ def packaged_limit(task: SegwayTask, tilts: np.ndarray, tilt_rates: np.ndarray) 
     return limit if limit.key == limit_key(task, tilts, tilt_rates) else None
 
 
-__all__ = ["FIELDS", "LIMIT_FILE", "LimitMap", "Plan", "PlanTracker", "RecoveryPlanner", "certify", "limit_key",
-           "linear_bound", "packaged_limit", "recovery_limit"]
+__all__ = ["FIELDS", "LIMIT_FILE", "LimitMap", "Plan", "PlanTracker", "RecoveryPlanner", "certify", "fraction_of_limit",
+           "limit_key", "linear_bound", "packaged_limit", "recovery_limit"]
