@@ -13,8 +13,9 @@ motor lag, delay, torque noise, pushes, the last action observed).
 
 --busy starts a process that spins on one core for the whole run, the way a
 second training run or the test suite would sit beside a user's job; the
-figures then show what the batch keeps when one core is taken. --threads sets
-numba's thread count for the run (default: the env's own choice).
+figures then show what the batch keeps when one core is taken. --threads fixes
+the envs' numba thread count (``num_threads``) and the bare kernel's (default:
+the env's own choice, and all cores for the kernel).
 """
 
 from __future__ import annotations
@@ -98,9 +99,10 @@ def run(args) -> None:
     print(f"{'N':>6} {'backend':>8} {'Segway step/s':>14} {'CartPole step/s':>16} {'kernel step/s':>14} "
           f"{'robust step/s':>14} {'vs CartPole':>12} {'vs kernel':>10} {'robust/nominal':>15}")
     for n in args.sizes:
-        segway = SegwayVectorEnv(num_envs=n, backend=args.backend)
+        threads = {} if args.threads is None else {"num_threads": args.threads}
+        segway = SegwayVectorEnv(num_envs=n, backend=args.backend, **threads)
         segway.reset(seed=0)
-        robust = SegwayVectorEnv(num_envs=n, backend=args.backend, **ROBUST_DEFAULTS)
+        robust = SegwayVectorEnv(num_envs=n, backend=args.backend, **threads, **ROBUST_DEFAULTS)
         robust.reset(seed=0)
         cartpole = CartPoleVectorEnv(num_envs=n)
         cartpole.reset(seed=0)

@@ -2,9 +2,10 @@
 
     NUMBA_NUM_THREADS=1 python bench/profile_step.py [--num-envs 4096] [--steps 300]
 
-Each part of SegwayVectorEnv.step is wrapped in a timer (the actuator, push and
-physics pass; the sensor and reward pass with its noise draws; the Gaussian
-draws alone; the autoreset draws; action validation), and the batch is stepped
+Each part of SegwayVectorEnv.step is wrapped in a timer (the one compiled call
+that makes the physics, the restarts, the sensor and the reward, with the
+sensor's noise draws; the Gaussian draws alone; the autoreset draws; action
+validation), and the batch is stepped
 with a small constant action, as bench_vector.py does, so envs fall and
 autoreset. The figures are per step, in microseconds. With one numba thread
 they are steadier than with two.
@@ -22,7 +23,7 @@ import numpy as np
 from segway_gym import ROBUST_DEFAULTS, SegwayVectorEnv
 from segway_gym.envs import vector
 
-PARTS = {"_advance": "actuator, push and physics", "_observe": "sensor and reward (with its noise draws)",
+PARTS = {"_observe": "compiled step (with the sensor's noise draws)",
          "_draw_normals": "Gaussian draws (torque and sensor)", "_begin_episodes": "autoreset draws"}
 
 

@@ -91,6 +91,17 @@ def test_observed_actions_are_the_last_ones_most_recent_first():
     assert list(obs[4:]) == [1.0, -0.25, 0.5]  # clipped, as applied
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("action_delay", [0, 2])
+def test_a_batch_observes_its_last_actions_with_or_without_a_delay(backend, action_delay):
+    """The numba backend once kept no history without a delay, so that observe_actions=1 read zeros."""
+    env = SegwayVectorEnv(3, backend=backend, observe_actions=1, action_delay=action_delay)
+    env.reset(seed=0)
+    for action in (0.5, -0.25):
+        obs = env.step(np.full((3, 1), action, dtype=np.float32))[0]
+    assert obs[:, 4].tolist() == [-0.25] * 3
+
+
 # Machines and pushes ------------------------------------------------------------------------------------------
 
 def test_each_episode_draws_its_machine_and_reports_it():
@@ -222,7 +233,8 @@ def test_env_i_of_a_batch_is_a_single_env_given_the_same_draws(backend, monkeypa
 
     def recording_schedule(model, rng, now, dt):
         result = schedule(model, rng, now, dt)
-        reschedules[step[0]] = (np.flatnonzero(batch._steps == batch._push[1]).tolist(), result)
+        # Drawn during the step, before its step count moves on: the envs whose push ends with this step.
+        reschedules[step[0]] = (np.flatnonzero(batch._steps + 1 == batch._push[1]).tolist(), result)
         return result
 
     monkeypatch.setattr(batch, "_draw_normals", recording_draw)

@@ -3,9 +3,11 @@
 Nothing here restates a formula. numba's ``register_jitable`` lets compiled code
 call the plain Python functions of :mod:`segway_gym.sim.physics`,
 :mod:`segway_gym.sim.disturbances` and :mod:`segway_gym.envs.reward` as they
-are, with their default ``math`` functions; the loops below apply them env by
-env, in parallel over the cores, which fuses the actuator, the push, the four
-RK4 stages, the sensor and the reward into two passes over memory. The numpy
+are, with their default ``math`` functions. :func:`step` applies them env by
+env, in parallel over the cores, in one compiled call per step of the batch: a
+loop over the actuator, the push and the four RK4 stages, then one over the
+sensor, the reward and the termination. One call pays numba's dispatch once and
+leaves Python little of the step's bookkeeping. The numpy
 path of :class:`~segway_gym.envs.SegwayVectorEnv` stays the reference, and the
 tests check that both give the same numbers.
 
@@ -76,77 +78,96 @@ def _kernels(digest: str):
                 for k in columns:
                     out[i, k] = rng.standard_normal()
 
-    @numba.njit(cache=True, parallel=True)
-    def advance(state, action, segway, max_torque, dt, substeps, torque=None, machines=None, history=None,
-                action_delay=0, noise=None, torque_noise=0.0, pushes=None, steps=None, force=None, time_constant=None):
-        """One control step of every env, in place.
+    # No loop fusion: numba would merge the physics and the sensor loops into one, and that one is scalar.
+    # "contract" lets LLVM fuse a*b + c into one FMA instruction (5 % off the physics; the results move by
+    # an ulp, well inside the 1e-12 by which the tests hold the backends together).
+    @numba.njit(cache=True, parallel={"fusion": False}, fastmath={"contract"})
+    def step(state, action, segway, max_torque, dt, substeps, torque, machines, history, action_delay, noise,
+             torque_noise, pushes, steps, force, time_constant, restart, starts,
+             weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
+             tilt_bias, obs_noise_draws, obs_noise, position_resolution):
+        """One step of every env, in place: the physics, the restarts, then what each env returns.
 
         The models that are off are passed as None, and numba compiles them out of
-        the loop: the nominal step reads and writes nothing but the state and the
-        action, a loop shape that LLVM vectorises (four envs per instruction, about
-        twice as fast). Any model on makes the loop scalar.
+        the loops: the nominal physics loop reads the state and the action and
+        writes nothing but the state, a loop shape that LLVM vectorises (four envs
+        per instruction, about twice as fast). Writing any other array in it (the
+        torque, the step count, a mask of envs to skip) makes it scalar, and so does
+        any model that is on. Its body must stay inline here: moved into a function
+        of (env, arrays), the same loop measured twice as slow.
+
+        Physics (skipped when ``dt`` is None: a reset's observation):
 
         * ``segway``, ``max_torque``: the machine of every env (a ``physics.Model`` and N·m), unless
           ``machines`` (8, N) gives each env its own.
-        * ``torque`` (N,): receives the applied torque (and holds the motor lag's state); None: the
-          caller sets it (it is ``action`` × ``max_torque`` on the nominal machine).
-        * ``history`` (L, N): the last actions, shifted by one with the clipped
-          ``action`` in row 0; the command is row ``action_delay`` (else ``action``).
+        * ``action`` (N,): the clipped actions. ``torque`` (N,): receives the applied torque (and holds the
+          motor lag's state); None: the caller sets it (the command × ``max_torque`` on the nominal machine).
+        * ``history`` (L, N): the last actions, shifted by one with ``action`` in row 0; the command is
+          row ``action_delay`` (else ``action``).
         * ``noise`` (N,): standard normal draws, times ``torque_noise`` (N·m) on the command, which is
           then saturated at ±max_torque (without noise, the clipped action cannot pass it).
-        * ``pushes``: the (start, end, force) arrays of each env's push, ``steps``
-          (N,) the step counts; ``force`` (N,) receives each env's push of this step.
+        * ``pushes``: the (start, end, force) arrays of each env's push, ``steps`` (N,) the step counts
+          (before this step); ``force`` (N,) receives each env's push of this step.
         * ``time_constant`` (s): the motor lag.
-        """
-        digest  # noqa: B018
-        for i in numba.prange(state.shape[1]):
-            if history is not None:
-                for j in range(history.shape[0] - 1, 0, -1):
-                    history[j, i] = history[j - 1, i]
-                history[0, i] = action[i]
-                commanded = history[action_delay, i]
-            else:
-                commanded = action[i]
-            if machines is not None:
-                segway_i, max_torque_i = machine_at(machines, i)
-            else:
-                segway_i, max_torque_i = segway, max_torque
-            if noise is not None:
-                command = disturbances.motor_command(commanded, max_torque_i, noise[i], torque_noise)
-            else:
-                command = commanded * max_torque_i
-            if pushes is not None:
-                push = disturbances.push_at(steps[i], pushes[0][i], pushes[1][i], pushes[2][i])
-                force[i] = push
-            else:
-                push = 0.0
-            s = (state[0, i], state[1, i], state[2, i], state[3, i])
-            if time_constant is not None:
-                moved, applied = physics.integrate_lagged(s, torque[i], command, time_constant, dt, substeps, segway_i,
-                                                          force=push)
-            else:
-                moved = physics.integrate(s, command, dt, substeps, segway_i, force=push)
-                applied = command
-            if torque is not None:
-                torque[i] = applied
-            state[0, i] = moved[0]
-            state[1, i] = moved[1]
-            state[2, i] = moved[2]
-            state[3, i] = moved[3]
 
-    @numba.njit(cache=True, parallel=True)
-    def observe(state, action, segway, weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
-                machines=None, history=None, tilt_bias=None, noise=None, obs_noise=(0.0, 0.0, 0.0, 0.0),
-                position_resolution=0.0):
-        """Fill, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
+        Restarts: the envs of ``restart`` (an index array, or None) are put at ``starts`` (4, len(restart)),
+        their torque, action history and push at zero. They went through the physics loop too and are
+        overwritten: skipping them would put a test in that loop.
+
+        Then, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
         ``reward`` (N,) and ``terminated`` (N,) from the true (4, N) ``state``; and ``obs`` (N, 4 + L)
-        float32: the sensor's reading of the state, then the first L rows of ``history`` (the last actions).
-
-        As in :func:`advance`, the models that are off are None: ``machines`` (8, N) (else every env is
-        ``segway``), ``tilt_bias`` (N,), ``noise`` (N, 4) of standard normals (times the standard deviations
-        ``obs_noise``).
+        float32: the sensor's reading of the state, then the first L rows of ``history`` (the last
+        actions). Sensor models that are off are None: ``tilt_bias`` (N,), ``obs_noise_draws`` (N, 4)
+        of standard normals (times the standard deviations ``obs_noise``).
         """
         digest  # noqa: B018
+        if dt is not None:
+            for i in numba.prange(state.shape[1]):
+                if history is not None:
+                    for j in range(history.shape[0] - 1, 0, -1):
+                        history[j, i] = history[j - 1, i]
+                    history[0, i] = action[i]
+                    commanded = history[action_delay, i]
+                else:
+                    commanded = action[i]
+                if machines is not None:
+                    segway_i, max_torque_i = machine_at(machines, i)
+                else:
+                    segway_i, max_torque_i = segway, max_torque
+                if noise is not None:
+                    command = disturbances.motor_command(commanded, max_torque_i, noise[i], torque_noise)
+                else:
+                    command = commanded * max_torque_i
+                if pushes is not None:
+                    push = disturbances.push_at(steps[i], pushes[0][i], pushes[1][i], pushes[2][i])
+                    force[i] = push
+                else:
+                    push = 0.0
+                s = (state[0, i], state[1, i], state[2, i], state[3, i])
+                if time_constant is not None:
+                    moved, applied = physics.integrate_lagged(s, torque[i], command, time_constant, dt, substeps,
+                                                              segway_i, force=push)
+                else:
+                    moved = physics.integrate(s, command, dt, substeps, segway_i, force=push)
+                    applied = command
+                if torque is not None:
+                    torque[i] = applied
+                state[0, i] = moved[0]
+                state[1, i] = moved[1]
+                state[2, i] = moved[2]
+                state[3, i] = moved[3]
+        if restart is not None:
+            for j in range(restart.shape[0]):
+                i = restart[j]
+                for k in range(4):
+                    state[k, i] = starts[k, j]
+                if torque is not None:
+                    torque[i] = 0.0
+                if history is not None:
+                    for k in range(history.shape[0]):
+                        history[k, i] = 0.0
+                if force is not None:
+                    force[i] = 0.0
         observed_actions = obs.shape[1] - 4
         for i in numba.prange(state.shape[1]):
             s = (state[0, i], state[1, i], state[2, i], state[3, i])
@@ -161,10 +182,11 @@ def _kernels(digest: str):
             done = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
             terminated[i] = done
             reading = s
-            if noise is not None or tilt_bias is not None or position_resolution > 0.0:
+            if obs_noise_draws is not None or tilt_bias is not None or position_resolution > 0.0:
                 draws = (0.0, 0.0, 0.0, 0.0)
-                if noise is not None:
-                    draws = (noise[i, 0], noise[i, 1], noise[i, 2], noise[i, 3])
+                if obs_noise_draws is not None:
+                    draws = (obs_noise_draws[i, 0], obs_noise_draws[i, 1], obs_noise_draws[i, 2],
+                             obs_noise_draws[i, 3])
                 bias = tilt_bias[i] if tilt_bias is not None else 0.0
                 reading = disturbances.sense(s, bias, draws, obs_noise, position_resolution)
             for k in range(4):
@@ -173,7 +195,7 @@ def _kernels(digest: str):
                 for j in range(observed_actions):
                     obs[i, 4 + j] = history[j, i]
 
-    return standard_normals, advance, observe
+    return standard_normals, step
 
 
-standard_normals, advance, observe = _kernels(SOURCES_DIGEST)
+standard_normals, step = _kernels(SOURCES_DIGEST)

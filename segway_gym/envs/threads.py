@@ -119,12 +119,15 @@ class _Timed:
     def __enter__(self) -> None:
         import numba
 
+        # Set (and restore) only a count that differs: each call costs about 1 µs.
         self.previous = numba.get_num_threads()
-        numba.set_num_threads(self.chooser._count)
+        if self.previous != self.chooser._count:
+            numba.set_num_threads(self.chooser._count)
         self.started = time.perf_counter()
 
     def __exit__(self, *exc) -> None:
         import numba
 
         self.chooser._spent += time.perf_counter() - self.started
-        numba.set_num_threads(self.previous)
+        if self.previous != self.chooser._count:
+            numba.set_num_threads(self.previous)

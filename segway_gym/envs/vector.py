@@ -190,15 +190,17 @@ class SegwayVectorEnv(VectorEnv):
             start = self.task.validate_start(options["state"], shape=(self.num_envs, 4))[mask]
         if self._state is None:
             self._state = np.zeros((4, self.num_envs))
-        self._begin_episodes(np.flatnonzero(mask), start)
+        index = np.flatnonzero(mask)
+        self._restart(index, self._begin_episodes(index, start))
         obs, _, _, info = self._observe(np.zeros(self.num_envs), only=partial, new_episodes=mask)
         return obs, info
 
-    def _begin_episodes(self, index: np.ndarray, start: np.ndarray | None) -> None:
+    def _begin_episodes(self, index: np.ndarray, start: np.ndarray | None) -> np.ndarray:
         """New episodes for the envs of ``index`` (integers: faster than a mask for the few envs of an
-        autoreset), from the task's draws (starts drawn unless given)."""
+        autoreset), from the task's draws (starts drawn unless given). Puts in place what the physics
+        does not write (machines, biases, pushes) and returns the starts (4, len(index)) for
+        :meth:`_restart` (or the numba step kernel, which does the same after its physics pass)."""
         episodes = self.task.sample_episodes(self.np_random, len(index), start)
-        self._state[:, index] = episodes.start.T
         if episodes.machine is not None:
             self._machine[np.ix_(self._machine_rows, index)] = episodes.machine
         if episodes.tilt_bias is not None:
@@ -206,44 +208,63 @@ class SegwayVectorEnv(VectorEnv):
         if episodes.push is not None:
             for array, values in zip(self._push, episodes.push, strict=True):
                 array[index] = values
+        self._prev_done[index] = False
+        return np.ascontiguousarray(episodes.start.T)
+
+    def _restart(self, index: np.ndarray, starts: np.ndarray) -> None:
+        """Put the envs of ``index`` at their new episodes' ``starts``: what the physics writes, reset."""
+        self._state[:, index] = starts
         self._torque[index] = 0.0
         self._history[:, index] = 0.0
         self._steps[index] = 0
-        self._prev_done[index] = False
+        self._force[index] = 0.0
 
     def step(self, actions):
         if self._state is None:
             raise ResetNeeded("Call reset() before step().")
         a = validate_batch(actions, self.num_envs)
         task, rng = self.task, self.np_random
-        resetting = self._prev_done.copy()  # _begin_episodes clears _prev_done
-        any_resetting = bool(resetting.any())
+        # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
+        index = np.flatnonzero(self._prev_done) if self._prev_done.any() else None
+        # The step's draws, in the batch's one order: torque noise, the next pushes, new episodes, sensor noise.
         if task.actuator.torque_noise > 0:
-            self._draw_normals(self._torque_noise, self._one_column, ~resetting if any_resetting else None)
+            self._draw_normals(self._torque_noise, self._one_column, None if index is None else ~self._prev_done)
+        next_pushes = None
+        if task.pushes.enabled:
+            upcoming = self._steps + 1
+            ended = upcoming == self._push[1]
+            if index is not None:
+                ended[index] = False
+            if ended.any():  # drawn now, put in place once this step's push has acted
+                next_pushes = ended, task.pushes.schedule(rng, upcoming[ended], task.dt)
         if self._threads is not None:
             self._threads.begin()
-        with self._quiet():
-            self._advance(a)
-        self._steps += 1
-        if task.pushes.enabled:
-            ended = self._steps == self._push[1]
-            if any_resetting:
-                ended &= ~resetting
-            if ended.any():
-                for array, values in zip(self._push, task.pushes.schedule(rng, self._steps[ended], task.dt),
-                                         strict=True):
-                    array[ended] = values
-        if any_resetting:
-            index = np.flatnonzero(resetting)
-            self._begin_episodes(index, None)
+        numba = self.backend == "numba"
+        if not numba:
+            with self._quiet():
+                self._advance(a)
+            self._steps += 1
+        restart = None
+        if index is not None:
+            restart = index, self._begin_episodes(index, None)
             a[index] = 0.0
-            self._force[index] = 0.0
+            if not numba:
+                self._restart(*restart)
         with self._quiet():
-            obs, reward, terminated, info = self._observe(a)
+            # The numba backend advances the envs in the same compiled call, then restarts the ``restart`` ones.
+            obs, reward, terminated, info = self._observe(a, advance=numba, restart=restart)
         if self._threads is not None:
             self._threads.end()
+        if numba:  # here, not in the kernel: its physics loop writes nothing but the states (kernels.step)
+            self._steps += 1
+            if index is not None:
+                self._steps[index] = 0
+        if next_pushes is not None:
+            ended, values = next_pushes
+            for array, value in zip(self._push, values, strict=True):
+                array[ended] = value
         truncated = self._steps >= self.max_episode_steps
-        if any_resetting:
+        if index is not None:
             reward[index] = 0.0
             terminated[index] = False
             truncated[index] = False
@@ -270,29 +291,29 @@ class SegwayVectorEnv(VectorEnv):
         params = ParamsTuple(*self._machine)
         return physics.model(params), params.max_torque
 
+    def _torque_in_kernel(self) -> bool:
+        """Whether the numba kernel writes the torque: only where it is more than command × max_torque."""
+        actuator = self.task.actuator
+        return self.task.machine.enabled or actuator.motor_time_constant > 0 or actuator.torque_noise > 0
+
+    def _physics_arguments(self, a: np.ndarray, advance: bool) -> tuple:
+        """The physics arguments of :func:`segway_gym.envs.kernels.step` (``dt`` None: no physics):
+        None for each model that is off, so that numba compiles it out."""
+        task = self.task
+        actuator, pushes = task.actuator, task.pushes.enabled
+        return (self._state, a, *self._nominal_machine, task.dt if advance else None, task.substeps,
+                self._torque if self._torque_in_kernel() else None,
+                self._machine if task.machine.enabled else None,
+                self._history if task.history_length > 1 or task.observe_actions else None, actuator.action_delay,
+                self._torque_noise[:, 0] if actuator.torque_noise > 0 else None, actuator.torque_noise,
+                self._push if pushes else None, self._steps if pushes else None, self._force if pushes else None,
+                actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
+
     def _advance(self, a: np.ndarray) -> None:
-        """One step of every env in place: actuator, push and physics, the same functions on either backend."""
+        """The numpy backend's step of every env in place: actuator, push and physics.
+        (The numba backend does this inside its step kernel: :meth:`_observe` with ``advance``.)"""
         task = self.task
         push_start, push_end, push_force = self._push
-        if self.backend == "numba":
-            actuator, pushes = task.actuator, task.pushes.enabled
-            # The torque array goes into the kernel only where it is more than action × max_torque.
-            in_kernel = task.machine.enabled or actuator.motor_time_constant > 0 or actuator.torque_noise > 0
-            with self._pass():
-                _kernels().advance(
-                    self._state, a, *self._nominal_machine, task.dt, task.substeps,
-                    torque=self._torque if in_kernel else None,
-                    machines=self._machine if task.machine.enabled else None,
-                    history=self._history if task.history_length > 1 else None, action_delay=actuator.action_delay,
-                    noise=self._torque_noise[:, 0] if actuator.torque_noise > 0 else None,
-                    torque_noise=actuator.torque_noise,
-                    pushes=self._push if pushes else None, steps=self._steps if pushes else None,
-                    force=self._force if pushes else None,
-                    time_constant=actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
-            if not in_kernel:
-                np.multiply(self._history[actuator.action_delay] if task.history_length > 1 else a,
-                            task.params.max_torque, out=self._torque)
-            return
         history = self._history
         history[1:] = history[:-1]
         history[0] = a
@@ -315,12 +336,14 @@ class SegwayVectorEnv(VectorEnv):
         for row, values in enumerate(state):
             self._state[row] = values
 
-    def _observe(self, a: np.ndarray, only: np.ndarray | None = None, new_episodes: np.ndarray | None = None):
+    def _observe(self, a: np.ndarray, only: np.ndarray | None = None, new_episodes: np.ndarray | None = None,
+                 advance: bool = False, restart: tuple[np.ndarray, np.ndarray] | None = None):
         """(obs, reward, terminated, info) of the current states under the clipped actions ``a``.
 
         With ``only`` (a partial reset), only those envs draw new sensor noise: the others keep their last
         draws, so their observation is the one they last returned. ``new_episodes`` (a reset's mask) puts
-        those envs' machines into info.
+        those envs' machines into info. With ``advance`` (numba backend), one compiled call first advances
+        every env and then puts the ``restart`` ones (index, starts) at their new starts.
         """
         task, n = self.task, self.num_envs
         sensor = task.sensor
@@ -331,13 +354,14 @@ class SegwayVectorEnv(VectorEnv):
             terms = np.empty((6, n))  # fresh each step: info holds views of its rows
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
             with self._pass():
-                _kernels().observe(
-                    self._state, a, self._nominal_machine[0], self._weights_tuple, task.tilt_limit, task.track_limit,
-                    obs, terms, energy, reward, terminated, machines=self._machine if task.machine.enabled else None,
-                    history=self._history if task.observe_actions else None,
-                    tilt_bias=self._tilt_bias if sensor.tilt_bias > 0 else None,
-                    noise=self._obs_noise if sensor.noisy else None, obs_noise=sensor.obs_noise,
-                    position_resolution=sensor.position_resolution)
+                _kernels().step(*self._physics_arguments(a, advance), *(restart or (None, None)),
+                                self._weights_tuple, task.tilt_limit, task.track_limit, obs, terms, energy, reward,
+                                terminated, self._tilt_bias if sensor.tilt_bias > 0 else None,
+                                self._obs_noise if sensor.noisy else None, sensor.obs_noise,
+                                sensor.position_resolution)
+            if advance and not self._torque_in_kernel():
+                np.multiply(self._history[task.actuator.action_delay] if task.history_length > 1 else a,
+                            task.params.max_torque, out=self._torque)
             cost = terms[5]
         else:
             state = tuple(self._state)
