@@ -1,7 +1,9 @@
 """segway-gym: a Gymnasium environment of a Segway (wheeled inverted pendulum).
 
-Importing this package registers ``Segway-v0`` (the perfect machine) and
-``SegwayRobust-v0`` (an uncertain, noisy, slow and pushed one):
+Importing this package registers ``Segway-v0`` (the perfect machine),
+``SegwayRobust-v0`` (an uncertain, noisy, slow and pushed one), and two tasks that
+ride it: ``SegwayVelocity-v0`` (reach and hold a commanded speed) and
+``SegwayGoto-v0`` (go to a target position and stop there):
 
 >>> import gymnasium as gym
 >>> import segway_gym
@@ -9,13 +11,17 @@ Importing this package registers ``Segway-v0`` (the perfect machine) and
 >>> robust = gym.make("SegwayRobust-v0")
 >>> robust.unwrapped.task.actuator.action_delay
 1
+>>> ride = gym.make("SegwayVelocity-v0")
+>>> ride.observation_space.shape            # the state, then the commanded speed
+(5,)
 
 The physics, its symbols and every force added to the model are explained in
 ``docs/physics.md``. Trained agents ship with it (:mod:`segway_gym.pretrained`).
 """
 
 from segway_gym import pretrained
-from segway_gym.envs.registration import ENV_IDS, ROBUST_DEFAULTS, register_envs
+from segway_gym.envs.commands import CommandModel
+from segway_gym.envs.registration import ENV_IDS, GOTO_DEFAULTS, ROBUST_DEFAULTS, VELOCITY_DEFAULTS, register_envs
 from segway_gym.envs.reward import RewardWeights
 from segway_gym.envs.segway import SegwayEnv
 from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
@@ -25,9 +31,10 @@ from segway_gym.export import ExportedPolicy
 from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
 from segway_gym.sim.params import SegwayParams
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 __all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "SegwayTask", "RewardWeights", "ShapedReward",
            "ShorterEpisodes", "ExportedPolicy", "MachineRandomization", "SensorModel", "ActuatorModel", "PushModel",
-           "ENV_IDS", "ROBUST_DEFAULTS", "MAX_EPISODE_STEPS", "pretrained", "__version__"]
+           "CommandModel", "ENV_IDS", "ROBUST_DEFAULTS", "VELOCITY_DEFAULTS", "GOTO_DEFAULTS", "MAX_EPISODE_STEPS",
+           "pretrained", "__version__"]
 
 register_envs()

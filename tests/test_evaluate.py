@@ -148,3 +148,29 @@ def test_env_id_selects_the_task(tmp_path):
     assert json.loads((tmp_path / "b" / "results.json").read_text()) == data  # seeded machines and noise
     bad = run_evaluate("lqr", "--env", "CartPole-v1")
     assert bad.returncode != 0 and "unknown env id" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_tracking_task_gets_its_metrics_and_its_plot(tmp_path):
+    result = run_evaluate("lqr", "pid", "--env", "SegwayGoto-v0", "--episodes", "6", "--out", str(tmp_path),
+                          "--roa-grid", "5")
+    assert result.returncode == 0, result.stderr
+    assert "arrive (s)" in result.stdout and (tmp_path / "tracking.png").stat().st_size > 0
+    data = json.loads((tmp_path / "results.json").read_text())
+    lqr, pid = data["policies"]["lqr"], data["policies"]["pid"]
+    assert set(evaluation.TRACKING_METRICS) <= set(lqr)
+    assert lqr["final_error"] < 0.01 and lqr["reach_time"] < pid["reach_time"]
+    assert "final distance (m)" in (tmp_path / "results.md").read_text()
+
+
+def test_tracking_metrics_on_a_known_response():
+    """A command that steps 0 -> 1 at step 2: the response overshoots by 0.2, enters the band at step 5."""
+    tracked = np.array([[0.0, 0.0, 0.5, 1.2, 1.08, 1.04, 1.0, 1.0]])
+    r = evaluation.Rollouts(dt=0.1, max_steps=8, x=tracked, phi=np.zeros((1, 8)), torque=np.zeros((1, 8)),
+                            reward=np.ones((1, 8)), cost=np.zeros((1, 8)), lengths=np.array([8]),
+                            x_dot=np.zeros((1, 8)), command=np.array([[0.0, 0.0, 1, 1, 1, 1, 1, 1]]),
+                            command_kind="position")
+    m = evaluation.tracking_metrics(r)
+    assert m["overshoot"] == pytest.approx(0.1)  # the mean of the two commands' overshoots, 0 and 0.2
+    assert m["reach_time"] == pytest.approx((0.0 + 0.3) / 2)  # the first from the start; the second 3 steps
+    assert m["final_error"] == 0.0
+    assert m["rms_tracking_error"] == pytest.approx(np.sqrt(np.mean((tracked - r.command) ** 2)))

@@ -238,9 +238,24 @@ COLUMNS = [
 ]
 
 
-def _cells(metrics: dict) -> list[str]:
+TRACKING_COLUMNS = {
+    "velocity": [("rms_tracking_error", "RMS speed error (m/s)", "{:.3f}"), ("reach_time", "reach (s)", "{:.2f}"),
+                 ("overshoot", "overshoot (m/s)", "{:.3f}"), ("final_error", "final error (m/s)", "{:.3f}")],
+    "position": [("rms_tracking_error", "RMS distance (m)", "{:.3f}"), ("reach_time", "arrive (s)", "{:.2f}"),
+                 ("overshoot", "overshoot (m)", "{:.3f}"), ("final_error", "final distance (m)", "{:.4f}")],
+}
+"""The columns a tracking task adds (segway_gym.control.evaluation.tracking_metrics), by its command."""
+
+
+def columns(results: dict) -> list[tuple[str, str, str]]:
+    """The table's columns: the common ones, then those of the task's command, if it has one."""
+    command = results.get("env_kwargs", {}).get("command", "none")
+    return COLUMNS + TRACKING_COLUMNS.get(command, [])
+
+
+def _cells(metrics: dict, table_columns=COLUMNS) -> list[str]:
     cells = []
-    for key, _, fmt in COLUMNS:
+    for key, _, fmt in table_columns:
         value = metrics.get(key)
         cells.append("–" if value is None or (isinstance(value, float) and math.isnan(value)) else fmt.format(value))
     return cells
@@ -252,10 +267,11 @@ def print_table(results: dict) -> None:
 
     table = Table(title=f"{results['env_id']}: {results['episodes']} episodes, seed {results['seed']}")
     table.add_column("policy", style="bold")
-    for _, header, _ in COLUMNS:
+    shown = columns(results)
+    for _, header, _ in shown:
         table.add_column(header, justify="right")
     for name, metrics in results["policies"].items():
-        table.add_row(name, *_cells(metrics))
+        table.add_row(name, *_cells(metrics, shown))
     Console(width=200).print(table)
 
 
@@ -265,7 +281,8 @@ def write_results(results: dict, out: Path) -> None:
         json.dump(results, handle, indent=2, allow_nan=True)
     from segway_gym.envs.reward import COST_TERMS
 
-    keys = [key for key, _, _ in COLUMNS] + list(COST_TERMS)
+    shown = columns(results)
+    keys = [key for key, _, _ in shown] + list(COST_TERMS)
     with open(out / "results.csv", "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["policy", *keys])
@@ -273,10 +290,10 @@ def write_results(results: dict, out: Path) -> None:
             writer.writerow([name, *(metrics.get(key, "") for key in keys)])
     lines = [
         f"# {results['env_id']}: {results['episodes']} episodes, seed {results['seed']}", "",
-        "| policy | " + " | ".join(header for _, header, _ in COLUMNS) + " |",
-        "|---" * (len(COLUMNS) + 1) + "|",
+        "| policy | " + " | ".join(header for _, header, _ in shown) + " |",
+        "|---" * (len(shown) + 1) + "|",
     ]
-    lines += [f"| {name} | " + " | ".join(_cells(m)) + " |" for name, m in results["policies"].items()]
+    lines += [f"| {name} | " + " | ".join(_cells(m, shown)) + " |" for name, m in results["policies"].items()]
     lines += ["", "Cost per step, term by term (they add up to cost/step):", "",
               "| policy | " + " | ".join(term.removeprefix("cost_").replace("_", " ") for term in COST_TERMS) + " |",
               "|---" * (len(COST_TERMS) + 1) + "|"]
@@ -315,6 +332,8 @@ def write_plots(rollouts, maps: dict, args) -> None:
     from segway_gym.control import plotting
 
     plotting.trajectories(rollouts, episode=0, path=args.out / "trajectories.png")
+    if next(iter(rollouts.values())).command is not None:
+        plotting.tracking(rollouts, episode=0, path=args.out / "tracking.png")
     plotting.returns(rollouts, args.out / "returns.png")
     plotting.regions_of_attraction(maps["maps"], maps["tilts"], maps["rates"], args.out / "region_of_attraction.png",
                                    linear=maps["linear"], limit=maps["limit"])

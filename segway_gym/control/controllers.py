@@ -33,14 +33,32 @@ def _shape_action(action: np.ndarray, single: bool) -> np.ndarray:
     return action[0] if single else action
 
 
-class LinearStateFeedback:
-    """a = clip(-K·s, -1, 1) for a gain K of shape (4,) in action units per state unit."""
+COMMAND_COLUMNS = {"position": 0, "velocity": 2}
+"""The state column (x or x_dot) that a tracking task's command (observation column 4) is a reference for."""
 
-    def __init__(self, gain):
+
+class LinearStateFeedback:
+    """a = clip(-K·(s - s_ref), -1, 1) for a gain K of shape (4,) in action units per state unit.
+
+    ``command``: None (s_ref = 0), or a tracking task's kind (``"position"``, ``"velocity"``): then s_ref
+    holds the command of observation column 4 in the x or the x_dot place, and 0 elsewhere.
+    """
+
+    def __init__(self, gain, command: str | None = None):
         self.gain = np.asarray(gain, dtype=np.float64).reshape(4)
+        if command not in (None, *COMMAND_COLUMNS):
+            raise ValueError(f"command must be None or one of {tuple(COMMAND_COLUMNS)}, got {command!r}")
+        self.command = command
 
     def __call__(self, observation) -> np.ndarray:
         obs, single = _as_batch(observation)
+        if self.command is not None:
+            full = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+            if full.shape[1] < 5:
+                raise ValueError(f"a tracking controller needs the command in observation column 4, "
+                                 f"got shape {full.shape}")
+            obs = obs.copy()
+            obs[:, COMMAND_COLUMNS[self.command]] -= full[:, 4]
         return _shape_action(-(obs @ self.gain), single)
 
 
@@ -74,6 +92,14 @@ def lqr_design(task: SegwayTask | None = None) -> LQRDesign:
     tilt, velocity, tilt_rate weights) and R = torque_weight (a = u/max_torque),
     so the gain comes from the discrete Riccati equation for exactly that cost
     and the ZOH-discretised linearisation about the upright.
+
+    A tracking task's cost measures the error to its reference, s - s_ref, and
+    every s_ref it commands (at rest at a target x, or upright at a constant
+    x_dot) is an equilibrium of the linear model with zero torque, so the same
+    gain regulates the error. Without a position weight (riding at a speed, x
+    does not matter) x drops out: the design is then on (phi, x_dot, phi_dot)
+    alone, where x, which no other state depends on, cannot spoil the Riccati
+    equation, and K's x entry is 0.
     """
     task = SegwayTask() if task is None else task
     w = task.weights
@@ -83,15 +109,23 @@ def lqr_design(task: SegwayTask | None = None) -> LQRDesign:
     q = np.diag([w.position_weight, w.tilt_weight, w.velocity_weight, w.tilt_rate_weight])
     # A zero torque weight would make R singular; a tiny floor keeps the problem well posed.
     r = np.array([[max(w.torque_weight, 1e-9)]])
-    p = scipy.linalg.solve_discrete_are(ad, bd, q, r)
-    gain = np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad).reshape(4)
+    kept = slice(0, 4) if w.position_weight > 0 else slice(1, 4)
+    p = scipy.linalg.solve_discrete_are(ad[kept, kept], bd[kept], q[kept, kept], r)
+    gain = np.zeros(4)
+    gain[kept] = np.linalg.solve(r + bd[kept].T @ p @ bd[kept], bd[kept].T @ p @ ad[kept, kept]).reshape(-1)
     eig = np.linalg.eigvals(ad - bd @ gain.reshape(1, 4))
     return LQRDesign(a, b, ad, bd, q, r, gain, eig)
 
 
+def _command(task: SegwayTask) -> str | None:
+    return task.commands.command if task.commands.enabled else None
+
+
 def lqr(task: SegwayTask | None = None) -> LinearStateFeedback:
-    """The LQR policy for ``task`` (default task if None), saturated at the motor limit."""
-    return LinearStateFeedback(lqr_design(task).gain)
+    """The LQR policy for ``task`` (default task if None), saturated at the motor limit; on a tracking task
+    it regulates the error to the command (:func:`lqr_design`)."""
+    task = SegwayTask() if task is None else task
+    return LinearStateFeedback(lqr_design(task).gain, _command(task))
 
 
 def delayed_model(design: LQRDesign, time_constant: float, delay: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -138,6 +172,8 @@ class DelayCompensatedLQR:
     """
 
     def __init__(self, task: SegwayTask):
+        if task.commands.enabled:
+            raise ValueError("lqr_delay regulates to the origin; for a tracking task use lqr or pid")
         design = lqr_design(task)
         actuator = task.actuator
         self.delay = actuator.action_delay
@@ -184,9 +220,14 @@ def pd(task: SegwayTask | None = None, tilt_gain: float = 3.0, tilt_rate_gain: f
     to get back under the body; the position terms have the sign a Segway
     needs: to come back to x = 0 it first has to lean towards it, so the wheel
     briefly moves away (non-minimum phase), hence a positive position gain.
+
+    On a tracking task it acts on the error to the command, as :func:`lqr` does
+    (without a position weight, as on ``SegwayVelocity-v0``, the position gain is 0).
     """
-    del task  # the gains are in action units and do not depend on the machine
-    return LinearStateFeedback([-position_gain, -tilt_gain, -velocity_gain, -tilt_rate_gain])
+    task = SegwayTask() if task is None else task
+    if task.commands.enabled and task.weights.position_weight == 0:
+        position_gain = 0.0
+    return LinearStateFeedback([-position_gain, -tilt_gain, -velocity_gain, -tilt_rate_gain], _command(task))
 
 
 class ZeroPolicy:

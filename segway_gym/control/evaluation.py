@@ -29,6 +29,12 @@ SETTLING_BAND = 0.01
 METRICS = ("success_rate", "mean_return", "std_return", "mean_length", "mean_cost", "rms_tilt",
            "rms_torque", "max_abs_x", "settling_time")
 
+TRACKING_BANDS = {"velocity": 0.1, "position": 0.05}
+"""m/s and m: a tracking task has reached its command once the error stays within this band (until the
+next command)."""
+
+TRACKING_METRICS = ("rms_tracking_error", "reach_time", "overshoot", "final_error")
+
 
 @dataclass
 class Rollouts:
@@ -43,6 +49,9 @@ class Rollouts:
     cost: np.ndarray
     lengths: np.ndarray  # steps until termination or the limit
     cost_term_sums: np.ndarray | None = None  # (episodes, len(COST_TERMS)): each term summed over the episode
+    x_dot: np.ndarray | None = None  # m/s
+    command: np.ndarray | None = None  # a tracking task's command in force during each step (m/s or m)
+    command_kind: str | None = None  # "velocity" or "position" (None: no command)
 
     @property
     def returns(self) -> np.ndarray:
@@ -67,12 +76,14 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
     """
     episodes = len(starts)
     env = SegwayVectorEnv(num_envs=episodes, max_episode_steps=max_steps, **env_kwargs)
+    kind = env.task.commands.command if env.task.commands.enabled else None
     obs, _ = env.reset(seed=seed, options={"state": starts})
     if hasattr(policy, "reset"):
         policy.reset(episodes)
     columns = getattr(policy, "observation_size", obs.shape[1])
     shape = (episodes, max_steps)
-    records = {name: np.full(shape, np.nan) for name in ("x", "phi", "torque", "reward", "cost")}
+    names = ("x", "phi", "x_dot", "torque", "reward", "cost") + (("command",) if kind else ())
+    records = {name: np.full(shape, np.nan) for name in names}
     lengths = np.zeros(episodes, dtype=np.int64)
     term_sums = np.zeros((episodes, len(COST_TERMS)))
     running = np.ones(episodes, dtype=bool)
@@ -82,6 +93,9 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
         state = env.state  # what the machine did, not what its sensors read
         records["x"][running, t] = state[running, 0]
         records["phi"][running, t] = state[running, 1]
+        records["x_dot"][running, t] = state[running, 2]
+        if kind:
+            records["command"][running, t] = info["command"][running]
         records["torque"][running, t] = info["torque"][running]
         records["reward"][running, t] = reward[running]
         records["cost"][running, t] = info["cost"][running]
@@ -94,7 +108,7 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
         if not running.any():
             break
     env.close()
-    return Rollouts(env.dt, max_steps, lengths=lengths, cost_term_sums=term_sums, **records)
+    return Rollouts(env.dt, max_steps, lengths=lengths, cost_term_sums=term_sums, command_kind=kind, **records)
 
 
 def settling_times(rollouts: Rollouts, band: float = SETTLING_BAND) -> np.ndarray:
@@ -106,6 +120,51 @@ def settling_times(rollouts: Rollouts, band: float = SETTLING_BAND) -> np.ndarra
     times = (last_outside + 1) * rollouts.dt
     settled = rollouts.success & (last_outside < rollouts.max_steps - 1)
     return np.where(settled, times, np.nan)
+
+
+def tracking_metrics(rollouts: Rollouts) -> dict[str, float]:
+    """How a policy follows a tracking task's commands (empty without one), over every episode:
+
+    * ``rms_tracking_error``: RMS of x_dot - v_cmd (m/s) or x - x_target (m), over every step taken;
+    * ``reach_time``: s from each new command until the error stays within :data:`TRACKING_BANDS` until the
+      next one (the mean over the commands it reached; the episode's first command counts from the start);
+    * ``overshoot``: how far past each new command the tracked quantity went (m/s or m, the mean over commands);
+    * ``final_error``: |error| at each successful episode's last step (the mean).
+
+    A command is new where it changes; a ramp's steps count as one change, reached from the ramp's end.
+    """
+    if rollouts.command is None:
+        return {}
+    tracked = rollouts.x_dot if rollouts.command_kind == "velocity" else rollouts.x
+    band = TRACKING_BANDS[rollouts.command_kind]
+    error = tracked - rollouts.command
+    reach, overshoot, final = [], [], []
+    for episode in range(len(error)):
+        length = int(rollouts.lengths[episode])
+        command, values = rollouts.command[episode, :length], tracked[episode, :length]
+        changed = np.flatnonzero(np.abs(np.diff(command)) > 1e-12) + 1
+        # Segments: from each steady command's first step to the next change; the ramp between is the transition.
+        boundaries = [0, *[int(k) for k in changed if k - 1 not in changed], length]
+        for begin, end in zip(boundaries[:-1], boundaries[1:], strict=True):
+            steady = begin + int(np.argmax(np.abs(np.diff(command[begin:end], append=command[end - 1])) <= 1e-12))
+            before = values[begin - 1] if begin > 0 else values[0]
+            target = command[end - 1]
+            direction = np.sign(target - before)
+            overshoot.append(max(0.0, float(np.max(direction * (values[begin:end] - target))))
+                             if direction else 0.0)
+            outside = np.flatnonzero(np.abs(values[steady:end] - target) > band)
+            if len(outside) == 0:
+                reach.append((steady - begin) * rollouts.dt)
+            elif outside[-1] < end - steady - 1:  # inside the band from some step to the segment's end
+                reach.append((steady + outside[-1] + 1 - begin) * rollouts.dt)
+        if rollouts.success[episode]:
+            final.append(abs(float(error[episode, length - 1])))
+    return {
+        "rms_tracking_error": float(np.sqrt(np.nanmean(error**2))),
+        "reach_time": float(np.mean(reach)) if reach else float("nan"),
+        "overshoot": float(np.mean(overshoot)) if overshoot else float("nan"),
+        "final_error": float(np.mean(final)) if final else float("nan"),
+    }
 
 
 def summarize(rollouts: Rollouts) -> dict[str, float]:
@@ -131,6 +190,7 @@ def summarize(rollouts: Rollouts) -> dict[str, float]:
         "rms_torque": float(np.sqrt(np.nanmean(rollouts.torque**2))),
         "max_abs_x": float(np.nanmax(np.abs(rollouts.x))),
         "settling_time": float(np.nanmean(settle)) if np.isfinite(settle).any() else float("nan"),
+        **tracking_metrics(rollouts),
         **terms,
     }
 

@@ -35,6 +35,30 @@ def trajectories(rollouts: dict[str, Rollouts], episode: int, path: Path) -> Non
     plt.close(fig)
 
 
+def tracking(rollouts: dict[str, Rollouts], episode: int, path: Path) -> None:
+    """A tracking task's command against what each policy did on one episode (the same start and commands):
+    x_dot against v_cmd, or x against x_target, over the tilt."""
+    first = next(iter(rollouts.values()))
+    velocity = first.command_kind == "velocity"
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    t = np.arange(1, first.max_steps + 1) * first.dt
+    axes[0].plot(t, first.command[episode], color="black", linewidth=2.2, alpha=0.35,
+                 label="command v_cmd" if velocity else "target x_target")
+    for name, r in rollouts.items():
+        axes[0].plot(t, (r.x_dot if velocity else r.x)[episode], label=name)
+        axes[1].plot(t, r.phi[episode], label=name)
+    axes[0].set_ylabel("wheel speed x_dot (m/s)" if velocity else "position x (m)")
+    axes[1].set_ylabel("tilt φ (rad)")
+    axes[1].set_xlabel("time t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", ncol=len(rollouts) + 1)
+    axes[0].set_title(f"Episode {episode}: every policy on the same {'commands' if velocity else 'targets'}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def returns(rollouts: dict[str, Rollouts], path: Path) -> None:
     """The distribution of episode returns for each policy."""
     names = list(rollouts)

@@ -85,7 +85,8 @@ def _kernels(digest: str):
     def step(state, action, segway, max_torque, dt, substeps, torque, machines, history, action_delay, noise,
              torque_noise, pushes, steps, force, time_constant, restart, starts,
              weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
-             tilt_bias, obs_noise_draws, obs_noise, position_resolution):
+             tilt_bias, obs_noise_draws, obs_noise, position_resolution, position_reference, velocity_reference,
+             shown_reference):
         """One step of every env, in place: the physics, the restarts, then what each env returns.
 
         The models that are off are passed as None, and numba compiles them out of
@@ -116,9 +117,11 @@ def _kernels(digest: str):
 
         Then, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
         ``reward`` (N,) and ``terminated`` (N,) from the true (4, N) ``state``; and ``obs`` (N, 4 + L)
-        float32: the sensor's reading of the state, then the first L rows of ``history`` (the last
-        actions). Sensor models that are off are None: ``tilt_bias`` (N,), ``obs_noise_draws`` (N, 4)
-        of standard normals (times the standard deviations ``obs_noise``).
+        float32: the sensor's reading of the state, the command ``shown_reference`` (N,) if there is one,
+        then the first L rows of ``history`` (the last actions). Sensor models that are off are None:
+        ``tilt_bias`` (N,), ``obs_noise_draws`` (N, 4) of standard normals (times the standard deviations
+        ``obs_noise``). The cost measures the position and the velocity from ``position_reference`` and
+        ``velocity_reference`` (N,), where they are not None (else from 0).
         """
         digest  # noqa: B018
         if dt is not None:
@@ -168,11 +171,16 @@ def _kernels(digest: str):
                         history[k, i] = 0.0
                 if force is not None:
                     force[i] = 0.0
-        observed_actions = obs.shape[1] - 4
+        first_action = 4 if shown_reference is None else 5
         for i in numba.prange(state.shape[1]):
             s = (state[0, i], state[1, i], state[2, i], state[3, i])
             segway_i = machine_at(machines, i)[0] if machines is not None else segway
-            costs = reward_module.cost_terms(s, action[i], weights)
+            if position_reference is None and velocity_reference is None:
+                costs = reward_module.cost_terms(s, action[i], weights)
+            else:
+                x_ref = position_reference[i] if position_reference is not None else 0.0
+                v_ref = velocity_reference[i] if velocity_reference is not None else 0.0
+                costs = reward_module.cost_terms(s, action[i], weights, x_ref, v_ref)
             cost = reward_module.total_cost(costs)
             for k in range(5):
                 terms[k, i] = costs[k]
@@ -191,9 +199,11 @@ def _kernels(digest: str):
                 reading = disturbances.sense(s, bias, draws, obs_noise, position_resolution)
             for k in range(4):
                 obs[i, k] = task.in_bounds(reading[k], OBSERVATION_BOUND) if done else reading[k]
+            if shown_reference is not None:
+                obs[i, 4] = shown_reference[i]
             if history is not None:
-                for j in range(observed_actions):
-                    obs[i, 4 + j] = history[j, i]
+                for j in range(obs.shape[1] - first_action):
+                    obs[i, first_action + j] = history[j, i]
 
     return standard_normals, step
 

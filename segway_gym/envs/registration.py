@@ -38,7 +38,29 @@ ROBUST_DEFAULTS = {
 }
 """The keyword arguments that ``SegwayRobust-v0`` adds to ``Segway-v0``."""
 
-ENV_IDS = ("Segway-v0", "SegwayRobust-v0")
+VELOCITY_DEFAULTS = {
+    "command": "velocity",
+    "command_range": [-1.5, 1.5],  # m/s: a walking to a jogging pace, either way
+    "command_hold": [2.0, 4.0],  # s: a rider changes pace every few seconds
+    "track_limit": 1e6,  # m: an open path; 10 s at 1.5 m/s is 15 m
+    "position_weight": 0.0,  # where it is does not matter, only how fast it goes
+    "velocity_weight": 1.0,  # per (m/s)² of speed error: 0.5 m/s off costs as much as 0.16 rad of tilt
+}
+"""The keyword arguments that ``SegwayVelocity-v0`` adds to ``Segway-v0``: ride at the commanded speed."""
+
+GOTO_DEFAULTS = {
+    "command": "position",
+    "command_range": [-2.0, 2.0],  # m: targets inside the 3 m track, with room to brake
+    "command_hold": [10.0, 10.0],  # s: one target per 10 s episode (shorter holds move it mid-episode)
+    "position_weight": 0.25,  # per m² of distance to the target: 2 m away costs max_cost (1)
+}
+"""The keyword arguments that ``SegwayGoto-v0`` adds to ``Segway-v0``: go to the target and stop there."""
+
+ENV_DEFAULTS = {"Segway-v0": {}, "SegwayRobust-v0": ROBUST_DEFAULTS, "SegwayVelocity-v0": VELOCITY_DEFAULTS,
+                "SegwayGoto-v0": GOTO_DEFAULTS}
+"""Each registered env id and the keyword arguments it adds to ``Segway-v0``."""
+
+ENV_IDS = tuple(ENV_DEFAULTS)
 
 
 def register_envs() -> None:
@@ -46,10 +68,9 @@ def register_envs() -> None:
     entry = {"entry_point": "segway_gym.envs.segway:SegwayEnv",
              "vector_entry_point": "segway_gym.envs.vector:SegwayVectorEnv",
              "max_episode_steps": MAX_EPISODE_STEPS}
-    if "Segway-v0" not in registry:
-        register(id="Segway-v0", **entry)
-    if "SegwayRobust-v0" not in registry:
-        register(id="SegwayRobust-v0", kwargs=dict(ROBUST_DEFAULTS), **entry)
+    for env_id, kwargs in ENV_DEFAULTS.items():
+        if env_id not in registry:
+            register(id=env_id, kwargs=dict(kwargs), **entry)
 
 
 def env_kwargs(env_id: str, overrides: dict | None = None) -> dict:

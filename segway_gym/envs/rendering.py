@@ -26,6 +26,10 @@ TORQUE_POSITIVE = (220, 80, 40)
 TORQUE_NEGATIVE = (40, 150, 90)
 TEXT = (30, 30, 30)
 PUSH = (200, 40, 160)
+COMMAND = (230, 150, 20)
+
+VIEW_HALF_WIDTH = 3.0
+"""m: the most of the track a frame shows either side; on a longer track the view follows the Segway."""
 
 
 def import_pygame():
@@ -48,8 +52,10 @@ class SegwayRenderer:
         self.render_fps = render_fps
         self.width = width
         self.height = height
-        # Fit the track with a margin and the whole body above the ground.
-        self.scale = min(width / (2.4 * track_limit),
+        self.view_half_width = min(track_limit, VIEW_HALF_WIDTH)
+        self.origin = 0.0  # m: the track position at the centre of the frame
+        # Fit the view with a margin and the whole body above the ground.
+        self.scale = min(width / (2.4 * self.view_half_width),
                          0.75 * height / (2 * params.wheel_radius + params.body_length))
         self.ground_y = height - 50
         self.window = None
@@ -62,10 +68,14 @@ class SegwayRenderer:
         return {**self.__dict__, "window": None, "clock": None, "surface": None, "font": None}
 
     def _to_screen(self, x: float, y: float) -> tuple[int, int]:
-        return int(round(self.width / 2 + x * self.scale)), int(round(self.ground_y - y * self.scale))
+        return int(round(self.width / 2 + (x - self.origin) * self.scale)), int(round(self.ground_y - y * self.scale))
 
-    def draw(self, state, torque: float, time_s: float | None = None, push_force: float = 0.0):
-        """Draw one frame of ``state`` under ``torque`` (N·m) and a push (N); returns the pygame surface."""
+    def draw(self, state, torque: float, time_s: float | None = None, push_force: float = 0.0,
+             command: float | None = None, command_kind: str | None = None):
+        """Draw one frame of ``state`` under ``torque`` (N·m) and a push (N); returns the pygame surface.
+
+        A tracking task's ``command`` is drawn as a flag at the target (``command_kind="position"``) or as
+        a speed gauge beside the torque's (``"velocity"``)."""
         pygame, gfxdraw = import_pygame()
         if self.surface is None:
             pygame.font.init()
@@ -73,19 +83,28 @@ class SegwayRenderer:
             self.font = pygame.font.Font(None, 22)
         surf = self.surface
         surf.fill(BACKGROUND)
-        x, phi, _, _ = (float(v) for v in state)
+        x, phi, x_dot, _ = (float(v) for v in state)
         p = self.params
+        # On a track longer than the view, the view follows the Segway (the metre ticks show it moving).
+        self.origin = x if self.track_limit > self.view_half_width and math.isfinite(x) else 0.0
 
-        # Track and its limits.
-        left, ground = self._to_screen(-1.2 * self.track_limit, 0.0)
-        right, _ = self._to_screen(1.2 * self.track_limit, 0.0)
+        # Track, its limits where they are in view, and a tick every metre.
+        left, ground = self._to_screen(self.origin - 1.2 * self.view_half_width, 0.0)
+        right, _ = self._to_screen(self.origin + 1.2 * self.view_half_width, 0.0)
         pygame.draw.line(surf, TRACK, (left, ground), (right, ground), 3)
         for side in (-1, 1):
-            sx, _ = self._to_screen(side * self.track_limit, 0.0)
-            pygame.draw.line(surf, LIMIT, (sx, ground), (sx, ground - 25), 3)
-        for metre in range(-int(self.track_limit), int(self.track_limit) + 1):
+            if abs(side * self.track_limit - self.origin) <= 1.2 * self.view_half_width:
+                sx, _ = self._to_screen(side * self.track_limit, 0.0)
+                pygame.draw.line(surf, LIMIT, (sx, ground), (sx, ground - 25), 3)
+        first = math.ceil(self.origin - 1.2 * self.view_half_width)
+        for metre in range(first, first + int(2.4 * self.view_half_width) + 1):
             mx, _ = self._to_screen(metre, 0.0)
             pygame.draw.line(surf, TRACK, (mx, ground), (mx, ground + 6), 1)
+        if command_kind == "position" and command is not None:
+            # The target: a flag on a pole.
+            fx, _ = self._to_screen(command, 0.0)
+            pygame.draw.line(surf, COMMAND, (fx, ground), (fx, ground - 70), 3)
+            pygame.draw.polygon(surf, COMMAND, [(fx, ground - 70), (fx + 22, ground - 62), (fx, ground - 54)])
 
         # Body: a bar from the axle B, tilted by phi (positive leans towards +x).
         axle = (x, p.wheel_radius)
@@ -154,6 +173,21 @@ class SegwayRenderer:
         if push_force:
             label += f"   push {push_force:+.0f} N"
         surf.blit(self.font.render(label, True, TEXT), (gauge_left, gauge_top + 20))
+        if command_kind == "velocity" and command is not None:
+            # Speed gauge: the wheel speed as a bar, the commanded speed as a marker, both on ±2 m/s.
+            top, full_scale = gauge_top + 45, 2.0
+            pygame.draw.rect(surf, TRACK, (gauge_left, top, gauge_width, 12), 1)
+            speed_bar = int(round(max(-1.0, min(1.0, x_dot / full_scale)) * gauge_width / 2))
+            if speed_bar:
+                pygame.draw.rect(surf, BODY, (min(mid, mid + speed_bar), top + 1, abs(speed_bar), 10))
+            marker = mid + int(round(max(-1.0, min(1.0, command / full_scale)) * gauge_width / 2))
+            pygame.draw.line(surf, COMMAND, (marker, top - 4), (marker, top + 16), 4)
+            pygame.draw.line(surf, TEXT, (mid, top - 3), (mid, top + 14), 1)
+            text = f"v = {x_dot:+5.2f} m/s   v_cmd = {command:+5.2f} m/s"
+            surf.blit(self.font.render(text, True, TEXT), (gauge_left, top + 20))
+        elif command_kind == "position" and command is not None:
+            text = f"target x = {command:+5.2f} m   distance {command - x:+5.2f} m"
+            surf.blit(self.font.render(text, True, TEXT), (gauge_left, gauge_top + 45))
         return surf
 
     def to_array(self, surface=None) -> np.ndarray:

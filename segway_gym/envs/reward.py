@@ -1,8 +1,11 @@
 """The reward: a survival bonus minus a bounded quadratic (LQR-shaped) cost.
 
-cost = tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·x²
-       + velocity_weight·x_dot² + torque_weight·a²,       a = u / max_torque ∈ [-1, 1]
+cost = tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·(x - x_ref)²
+       + velocity_weight·(x_dot - v_ref)² + torque_weight·a²,       a = u / max_torque ∈ [-1, 1]
 reward = alive_bonus - min(cost, max_cost)
+
+The references x_ref and v_ref are 0 (balance at the origin, at rest) unless a
+tracking task commands a position or a speed (:mod:`segway_gym.envs.commands`).
 
 Near the upright the reward is exactly ``alive_bonus`` minus the quadratic form
 x^T Q x + a^T R a, so the LQR controller of :mod:`segway_gym.control.controllers`,
@@ -61,17 +64,20 @@ class RewardWeights:
 WeightsTuple = NamedTuple("WeightsTuple", [(f.name, float) for f in dataclasses.fields(RewardWeights)])
 
 
-def cost_terms(state, action, weights):
+def cost_terms(state, action, weights, position_reference=0.0, velocity_reference=0.0):
     """The five quadratic cost terms, in the order of :data:`COST_TERMS`.
 
-    ``action`` is the normalised, already clipped action a = u / max_torque.
+    ``action`` is the normalised, already clipped action a = u / max_torque; the
+    position and velocity terms measure x - x_ref and x_dot - v_ref (m, m/s).
     """
     x, phi, x_dot, phi_dot = state
+    position_error = x - position_reference
+    velocity_error = x_dot - velocity_reference
     return (
         weights.tilt_weight * phi * phi,
         weights.tilt_rate_weight * phi_dot * phi_dot,
-        weights.position_weight * x * x,
-        weights.velocity_weight * x_dot * x_dot,
+        weights.position_weight * position_error * position_error,
+        weights.velocity_weight * velocity_error * velocity_error,
         weights.torque_weight * action * action,
     )
 

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.error import ResetNeeded
 
+from segway_gym.envs import commands
 from segway_gym.envs.actions import validate_single
 from segway_gym.envs.reward import cost_terms, reward_from_cost, total_cost
 from segway_gym.envs.task import (
@@ -42,6 +43,21 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     noisy, slow and pushed machine (the disturbance arguments below, with
     realistic defaults; ``segway_gym.ROBUST_DEFAULTS``).
 
+    Two tasks ride it instead of parking it (the command arguments below):
+
+    * ``SegwayVelocity-v0`` (``segway_gym.VELOCITY_DEFAULTS``): a rider asks for a
+      wheel speed v_cmd, uniform in ±1.5 m/s and changed every 2-4 s; reach it
+      and hold it, upright, on an open path (track_limit 1e6 m). The position
+      does not count (position_weight 0) and the speed error counts ten times
+      more than in Segway-v0 (velocity_weight 1.0).
+    * ``SegwayGoto-v0`` (``segway_gym.GOTO_DEFAULTS``): a target x_target uniform in
+      ±2 m on the 3 m track, one per episode (shorter ``command_hold`` moves it
+      mid-episode); go there and stop, upright (position_weight 0.25).
+
+    A constant speed upright, and rest at any x, are equilibria of the model with
+    zero torque (it has no rolling resistance), so the LQR baseline tracks both by
+    regulating the error to the command.
+
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``: the motor torque command as a fraction of
@@ -61,7 +77,10 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     | 1 | body tilt phi from the upright (+ leans towards +x) | -float32 max | float32 max | rad |
     | 2 | wheel velocity x_dot | -float32 max | float32 max | m/s |
     | 3 | tilt rate phi_dot | -float32 max | float32 max | rad/s |
-    | 4 + j | the action of j steps ago (``observe_actions`` of them) | -1 | 1 | |
+    | 4 | the command (tracking tasks only): v_cmd or x_target | command_range | | m/s or m |
+    | 4 + c + j | the action of j steps ago (``observe_actions`` of them; c = 1 with a command) | -1 | 1 | |
+
+    The command shown is the one in force for the next step.
 
     No state is out of bounds, so every observation, the one that ends an
     episode included, lies inside the space. (Should the simulation diverge,
@@ -71,9 +90,11 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Rewards
 
     ``reward = alive_bonus - min(cost, max_cost)`` with the quadratic cost
-    ``tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·x²
-    + velocity_weight·x_dot² + torque_weight·a²`` on the true state after the
-    step and the clipped action a. The cost is what LQR minimises, so RL agents and
+    ``tilt_weight·phi² + tilt_rate_weight·phi_dot² + position_weight·(x - x_ref)²
+    + velocity_weight·(x_dot - v_ref)² + torque_weight·a²`` on the true state after the
+    step and the clipped action a. The references are 0 (the origin, at rest),
+    except that a tracking task's command in force during the step is x_ref
+    (``"position"``) or v_ref (``"velocity"``). The cost is what LQR minimises, so RL agents and
     the LQR baseline (:mod:`segway_gym.control.controllers`) are scored on one scale.
     With the defaults every step's reward lies in [0, 1]; a 1000-step episode
     that never tilts scores close to 1000.
@@ -81,15 +102,16 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     ``info`` holds the five cost terms (``cost_tilt``, ``cost_tilt_rate``,
     ``cost_position``, ``cost_velocity``, ``cost_torque``), their sum ``cost``,
     the applied ``torque`` in N·m (at the end of the step) and the mechanical
-    ``energy`` T + U in J; with pushes, ``push_force`` (N) of the step; with
-    machine randomisation, the reset's info holds the episode's ``params`` (a dict).
+    ``energy`` T + U in J; with pushes, ``push_force`` (N) of the step; with a
+    command, ``command``, the one the step was scored against; with machine
+    randomisation, the reset's info holds the episode's ``params`` (a dict).
 
     ## Starting State
 
     Each of x, phi, x_dot, phi_dot is drawn uniformly from ±reset_noise (units
     as above; default ±0.1) through ``self.np_random``, as is everything random
-    about an episode (its machine, bias, noise and pushes), so the same seed
-    gives the same episode.
+    about an episode (its machine, bias, noise, pushes and commands), so the
+    same seed gives the same episode.
     ``reset(options={"state": [x, phi, x_dot, phi_dot]})`` starts from an exact
     state instead (four finite numbers with |x| <= track_limit,
     |phi| <= tilt_limit and rates of at most 100 m/s and rad/s, else ``ValueError``).
@@ -150,6 +172,16 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
       of magnitude uniform in ``push_force`` (N, default [50, 150]), random
       direction, lasting ``push_duration`` (s, default 0.2).
 
+    The command of a tracking task, off by default (:mod:`segway_gym.envs.commands`):
+
+    * ``command``: ``"none"`` (default), ``"velocity"`` or ``"position"``.
+    * ``command_range``: [low, high] of each commanded speed (m/s) or target (m,
+      inside ±track_limit); default [-1, 1].
+    * ``command_hold``: s, [low, high] of how long each command holds (default [2, 4]).
+    * ``command_ramp``: the reference moves to each new command at this rate
+      (m/s² or m/s) instead of jumping (default 0: it jumps).
+    * ``command_horizon``: s the drawn commands last, then the last holds (default 10).
+
     And ``render_mode``: None, ``"human"`` (a pygame window) or ``"rgb_array"``
     (HxWx3 uint8 frames). Rendering needs ``pip install "segway-gym[render]"``.
 
@@ -163,7 +195,9 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
       Since segway-gym 0.2: the disturbance arguments (all off by default, so
       the default MDP is unchanged), and the observation bounds of x and phi
       widened from twice the termination limits to the float32 range (a
-      terminal observation could lie outside the old bounds).
+      terminal observation could lie outside the old bounds). Since segway-gym 0.3: the
+      command arguments (off by default) and the ids ``SegwayVelocity-v0`` and
+      ``SegwayGoto-v0``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -189,6 +223,8 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._max_torque = self._params.max_torque
         self._reports_push = task.pushes.enabled
         self._noisy_components = task.sensor.noisy_components
+        self._command_kind = task.commands.command
+        self._max_command_change = task.commands.max_change(task.dt)
 
         self._state: tuple[float, float, float, float] | None = None
         self._torque = 0.0  # the applied torque (N·m): the motor lag's state
@@ -196,6 +232,8 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._tilt_bias = 0.0
         self._push = (0, 0, 0.0)  # the current or next push: start step, end step, force (N)
         self._force = 0.0  # this step's push
+        self._schedule: tuple[np.ndarray, np.ndarray] | None = None  # the command's (starts, levels)
+        self._reference = 0.0  # the command in force: m/s or m
         self._elapsed_steps = 0
         self._warned_divergence = False
         self._renderer = None
@@ -234,15 +272,18 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
             self._tilt_bias = float(episode.tilt_bias[0])
         if episode.push is not None:
             self._push = tuple(v[0].item() for v in episode.push)
+        if episode.command is not None:
+            self._schedule = episode.command[0][:, 0], episode.command[1][:, 0]
+            self._reference = float(self._schedule[1][0])
         self._torque = self._force = 0.0
         self._history = [0.0] * len(self._history)
         self._elapsed_steps = 0
         if self.render_mode == "human":
             self.render()
         # The start's cost terms, with no torque yet, so info has the same keys at reset and step.
-        terms = cost_terms(self._state, 0.0, self._weights)
+        terms = cost_terms(self._state, 0.0, self._weights, *self._references())
         obs = self._observation(False) if not self._nominal else np.array(self._state, dtype=np.float32)
-        info = self._info(terms, total_cost(terms))
+        info = self._info(terms, total_cost(terms), self._reference)
         if episode.machine is not None:
             info[PARAMS_INFO] = self._params.as_dict()
         return obs, info
@@ -265,14 +306,18 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
 
         x, phi = state[0], state[1]
         terminated = is_terminal(x, phi, self._tilt_limit, self._track_limit)
-        terms = cost_terms(state, a, self._weights)
+        terms = cost_terms(state, a, self._weights, *self._references())
         cost = total_cost(terms)
         reward = reward_from_cost(cost, self._weights)
+        info_command = self._reference
+        if self._schedule is not None:  # the command of the next step, which the observation shows
+            level = commands.level_at(self._elapsed_steps, *self._schedule)
+            self._reference = commands.ramp_towards(self._reference, level, self._max_command_change)
         if self._nominal:
             obs = np.array(state, dtype=np.float32) if not terminated else self._terminal_observation(state)
         else:
             obs = self._observation(terminated)
-        info = self._info(terms, cost)
+        info = self._info(terms, cost, info_command)
         if terminated and not self._warned_divergence and not math.isfinite(info["energy"]):
             self._warned_divergence = True
             warn_diverged()
@@ -339,13 +384,18 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
                                          sensor.position_resolution)
         if terminated:
             reading = [in_bounds(float(v), OBSERVATION_BOUND) for v in reading]
-        return np.array([*reading, *self._history[:self.task.observe_actions]], dtype=np.float32)
+        shown = [self._reference] if self._schedule is not None else []
+        return np.array([*reading, *shown, *self._history[:self.task.observe_actions]], dtype=np.float32)
+
+    def _references(self) -> tuple[float, float]:
+        """(x_ref, v_ref) of the cost: the command where there is one, else the origin at rest."""
+        return commands.references(self._command_kind, self._reference)
 
     @staticmethod
     def _terminal_observation(state) -> np.ndarray:
         return np.array([in_bounds(v, OBSERVATION_BOUND) for v in state], dtype=np.float32)
 
-    def _info(self, terms, cost: float) -> dict[str, float]:
+    def _info(self, terms, cost: float, command: float) -> dict[str, float]:
         tilt, tilt_rate, position, velocity, torque_cost = terms
         info = {
             "cost_tilt": tilt,
@@ -359,6 +409,8 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         if self._reports_push:
             info["push_force"] = self._force
+        if self._schedule is not None:
+            info["command"] = command
         return info
 
     def _energy(self) -> float:
@@ -381,7 +433,9 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
             from segway_gym.envs.rendering import SegwayRenderer
 
             self._renderer = SegwayRenderer(self.task.params, self._track_limit, self.metadata["render_fps"])
-        self._renderer.draw(self._state, self._torque, self._elapsed_steps * self.task.dt, push_force=self._force)
+        self._renderer.draw(self._state, self._torque, self._elapsed_steps * self.task.dt, push_force=self._force,
+                            command=self._reference if self._schedule is not None else None,
+                            command_kind=self._command_kind)
         if self.render_mode == "human":
             self._renderer.show()
             return None

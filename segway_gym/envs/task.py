@@ -16,6 +16,7 @@ from functools import cached_property
 import numpy as np
 from gymnasium import logger, spaces
 
+from segway_gym.envs.commands import CommandModel
 from segway_gym.envs.reward import RewardWeights
 from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
 from segway_gym.sim.params import SegwayParams, as_params
@@ -34,7 +35,7 @@ OBSERVATION_BOUND = float(np.finfo(np.float32).max)
 as in CartPole, so that any state the physics reaches, noisy or not, lies inside the space."""
 
 GROUPS = {"weights": RewardWeights, "machine": MachineRandomization, "sensor": SensorModel,
-          "actuator": ActuatorModel, "pushes": PushModel}
+          "actuator": ActuatorModel, "pushes": PushModel, "commands": CommandModel}
 """The task's fields that are models of their own; their fields are env keyword arguments too."""
 
 
@@ -68,12 +69,14 @@ def check_render_mode(render_mode, render_modes) -> None:
 @dataclass(frozen=True)
 class Episodes:
     """What each new episode draws: start states (count, 4), and, where those models are on, the randomised
-    machine fields (len(machine.rows), count), the tilt biases (count,) and the first pushes (start, end, force)."""
+    machine fields (len(machine.rows), count), the tilt biases (count,), the first pushes (start, end, force)
+    and the command schedules (starts, levels), each (segments, count)."""
 
     start: np.ndarray
     machine: np.ndarray | None
     tilt_bias: np.ndarray | None
     push: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    command: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,7 @@ class SegwayTask:
     sensor: SensorModel = field(default_factory=SensorModel)
     actuator: ActuatorModel = field(default_factory=ActuatorModel)
     pushes: PushModel = field(default_factory=PushModel)
+    commands: CommandModel = field(default_factory=CommandModel)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -128,6 +132,9 @@ class SegwayTask:
                 raise ValueError(f"{name} must be a {model.__name__}, got {getattr(self, name)!r}")
         if self.reset_noise[0] > self.track_limit or self.reset_noise[1] > self.tilt_limit:
             raise ValueError("reset_noise must keep the start inside tilt_limit and track_limit")
+        if self.commands.command == "position" and max(map(abs, self.commands.command_range)) > self.track_limit:
+            raise ValueError(f"command_range must keep the targets inside track_limit ({self.track_limit} m), "
+                             f"got {list(self.commands.command_range)}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> SegwayTask:
@@ -151,16 +158,16 @@ class SegwayTask:
                   "tilt_limit": self.tilt_limit, "track_limit": self.track_limit,
                   "reset_noise": list(self.reset_noise), "observe_actions": self.observe_actions,
                   **self.weights.as_dict()}
-        for name in ("machine", "sensor", "actuator", "pushes"):
+        for name in ("machine", "sensor", "actuator", "pushes", "commands"):
             kwargs.update(getattr(self, name).env_kwargs())
         return kwargs
 
     # Derived settings -------------------------------------------------------------------------
     @property
     def nominal(self) -> bool:
-        """True when no disturbance model and no action observation is on: Segway-v0's own MDP."""
+        """True when no disturbance model, no command and no action observation is on: Segway-v0's own MDP."""
         return not (self.machine.enabled or self.sensor.enabled or self.actuator.enabled or self.pushes.enabled
-                    or self.observe_actions)
+                    or self.commands.enabled or self.observe_actions)
 
     @property
     def history_length(self) -> int:
@@ -168,11 +175,18 @@ class SegwayTask:
         return max(self.actuator.action_delay + 1, self.observe_actions)
 
     # Spaces ----------------------------------------------------------------------------------
+    @property
+    def references(self) -> int:
+        """Observation columns after the state that show the command: 1 with a command, else 0."""
+        return 1 if self.commands.enabled else 0
+
     def observation_space(self) -> spaces.Box:
-        """The state (any float32) followed by the last ``observe_actions`` actions in [-1, 1]."""
+        """The state (any float32), the command (within ``command_range``) if there is one, then the last
+        ``observe_actions`` actions in [-1, 1]."""
         k = self.observe_actions
-        high = np.array([OBSERVATION_BOUND] * 4 + [1.0] * k, dtype=np.float32)
-        return spaces.Box(-high, high, dtype=np.float32)
+        low = [-OBSERVATION_BOUND] * 4 + [self.commands.command_range[0]] * self.references + [-1.0] * k
+        high = [OBSERVATION_BOUND] * 4 + [self.commands.command_range[1]] * self.references + [1.0] * k
+        return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
 
     @staticmethod
     def action_space() -> spaces.Box:
@@ -217,24 +231,28 @@ class SegwayTask:
 
     @cached_property
     def _episode_layout(self) -> tuple[int, int, int, int]:
-        """Where each model's uniforms lie in an episode's draws: the machine's from, the bias's, the push's, width."""
+        """Where each model's uniforms lie in an episode's draws: the machine's from, the bias's, the push's, the
+        command's, width. (New models go last, so that an env without them draws what it always drew.)"""
         machine = 4 + self.machine.draws
         bias = machine + self.sensor.draws
-        return 4, machine, bias, bias + (self.pushes.draws if self.pushes.enabled else 0)
+        command = bias + (self.pushes.draws if self.pushes.enabled else 0)
+        return 4, machine, bias, command, command + self.commands.draws
 
     def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None) -> Episodes:
         """The draws of ``count`` new episodes, in one call and one fixed layout that both envs share: per
-        episode, the start, the machine, the tilt bias, the first push. On the perfect machine this is
-        :meth:`sample_start`'s stream exactly. A given ``start`` replaces the drawn one (the draws are the same)."""
-        machine_from, bias_from, push_from, width = self._episode_layout
+        episode, the start, the machine, the tilt bias, the first push, the command schedule. On the perfect
+        machine this is :meth:`sample_start`'s stream exactly. A given ``start`` replaces the drawn one (the
+        draws are the same)."""
+        machine_from, bias_from, push_from, command_from, width = self._episode_layout
         uniforms = rng.random((count, width))
         if start is None:
             start = self._start_from_uniforms(uniforms[:, :4])
         machine = self.machine.from_uniforms(uniforms[:, machine_from:bias_from]) if self.machine.enabled else None
         bias = self.sensor.bias_from_uniforms(uniforms[:, bias_from]) if self.sensor.draws else None
-        push = (self.pushes.from_uniforms(np.zeros(count, dtype=np.int64), uniforms[:, push_from:], self.dt)
-                if self.pushes.enabled else None)
-        return Episodes(start, machine, bias, push)
+        push = (self.pushes.from_uniforms(np.zeros(count, dtype=np.int64), uniforms[:, push_from:command_from],
+                                          self.dt) if self.pushes.enabled else None)
+        command = self.commands.from_uniforms(uniforms[:, command_from:], self.dt) if self.commands.enabled else None
+        return Episodes(start, machine, bias, push, command)
 
     def machine_array(self, count: int) -> np.ndarray:
         """The nominal machine repeated for ``count`` envs, shape (len(PARAM_FIELDS), count)."""

@@ -12,6 +12,7 @@ from gymnasium.error import DependencyNotInstalled, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from segway_gym.envs import commands
 from segway_gym.envs.actions import validate_batch
 from segway_gym.envs.reward import COST_TERMS, cost_terms, reward_from_cost, total_cost
 from segway_gym.envs.task import (
@@ -143,6 +144,12 @@ class SegwayVectorEnv(VectorEnv):
         self._noisy_components = np.array(task.sensor.noisy_components, dtype=np.int64)
         self._obs_noise = np.zeros((n, 4))
         self._steps = np.zeros(n, dtype=np.int64)
+        segments = task.commands.segments if task.commands.enabled else 1
+        # The command schedules (starts, levels), (segments, n); the reference each env's observation shows,
+        # and the one its step is scored against (the command in force during the step).
+        self._schedule = (np.zeros((segments, n), dtype=np.int64), np.zeros((segments, n)))
+        self._reference = np.zeros(n)
+        self._scored_reference = np.zeros(n)
         self._prev_done = np.zeros(n, dtype=bool)
         self._warned_divergence = False
         self._renderer = None
@@ -192,6 +199,7 @@ class SegwayVectorEnv(VectorEnv):
             self._state = np.zeros((4, self.num_envs))
         index = np.flatnonzero(mask)
         self._restart(index, self._begin_episodes(index, start))
+        self._scored_reference[:] = self._reference
         obs, _, _, info = self._observe(np.zeros(self.num_envs), only=partial, new_episodes=mask)
         return obs, info
 
@@ -208,6 +216,10 @@ class SegwayVectorEnv(VectorEnv):
         if episodes.push is not None:
             for array, values in zip(self._push, episodes.push, strict=True):
                 array[index] = values
+        if episodes.command is not None:
+            for array, values in zip(self._schedule, episodes.command, strict=True):
+                array[:, index] = values
+            self._reference[index] = self._scored_reference[index] = episodes.command[1][0]
         self._prev_done[index] = False
         return np.ascontiguousarray(episodes.start.T)
 
@@ -237,6 +249,11 @@ class SegwayVectorEnv(VectorEnv):
                 ended[index] = False
             if ended.any():  # drawn now, put in place once this step's push has acted
                 next_pushes = ended, task.pushes.schedule(rng, upcoming[ended], task.dt)
+        if task.commands.enabled:  # the step is scored against the command in force; the next one is shown
+            self._scored_reference[:] = self._reference
+            level = commands.level_at(self._steps + 1, *self._schedule)
+            self._reference[:] = commands.ramp_towards(self._reference, level, task.commands.max_change(task.dt),
+                                                       np.minimum, np.maximum)
         if self._threads is not None:
             self._threads.begin()
         numba = self.backend == "numba"
@@ -349,7 +366,11 @@ class SegwayVectorEnv(VectorEnv):
         sensor = task.sensor
         if sensor.noisy:
             self._draw_normals(self._obs_noise, self._noisy_components, only)
-        obs = np.empty((n, 4 + task.observe_actions), dtype=np.float32)
+        obs = np.empty((n, 4 + task.references + task.observe_actions), dtype=np.float32)
+        # (x_ref, v_ref) of the cost: this step's command where it applies; None (the origin) for the kernel.
+        position_reference, velocity_reference = (
+            r if isinstance(r, np.ndarray) else None
+            for r in commands.references(task.commands.command, self._scored_reference))
         if self.backend == "numba":
             terms = np.empty((6, n))  # fresh each step: info holds views of its rows
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
@@ -358,14 +379,16 @@ class SegwayVectorEnv(VectorEnv):
                                 self._weights_tuple, task.tilt_limit, task.track_limit, obs, terms, energy, reward,
                                 terminated, self._tilt_bias if sensor.tilt_bias > 0 else None,
                                 self._obs_noise if sensor.noisy else None, sensor.obs_noise,
-                                sensor.position_resolution)
+                                sensor.position_resolution, position_reference, velocity_reference,
+                                self._reference if task.commands.enabled else None)
             if advance and not self._torque_in_kernel():
                 np.multiply(self._history[task.actuator.action_delay] if task.history_length > 1 else a,
                             task.params.max_torque, out=self._torque)
             cost = terms[5]
         else:
             state = tuple(self._state)
-            terms = cost_terms(state, a, task.weights)
+            terms = cost_terms(state, a, task.weights, 0.0 if position_reference is None else position_reference,
+                               0.0 if velocity_reference is None else velocity_reference)
             cost = total_cost(terms)
             reward = reward_from_cost(cost, task.weights, np.fmin)
             energy = physics.mechanical_energy(state, self._segway()[0], np.cos)
@@ -379,7 +402,9 @@ class SegwayVectorEnv(VectorEnv):
                 reading[terminated] = np.nan_to_num(np.clip(reading[terminated], -OBSERVATION_BOUND,
                                                             OBSERVATION_BOUND), nan=0.0)
             obs[:, :4] = reading
-            obs[:, 4:] = self._history[:task.observe_actions].T
+            if task.commands.enabled:
+                obs[:, 4] = self._reference
+            obs[:, 4 + task.references:] = self._history[:task.observe_actions].T
         # The energy is finite exactly when the state is (its sum, unless that overflows: divergence too).
         if not self._warned_divergence and not np.isfinite(energy.sum()):
             self._warned_divergence = True
@@ -390,6 +415,8 @@ class SegwayVectorEnv(VectorEnv):
         info["energy"] = energy
         if task.pushes.enabled:
             info["push_force"] = self._force.copy()
+        if task.commands.enabled:
+            info["command"] = self._scored_reference.copy()
         if task.machine.enabled and new_episodes is not None:
             # A reset's info (an autoreset's new machines are in ``machines``, not copied into each step's info).
             info[PARAMS_INFO] = self.machines
@@ -415,7 +442,8 @@ class SegwayVectorEnv(VectorEnv):
         for i in range(rows * columns):
             if i < shown:
                 self._renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt,
-                                    push_force=self._force[i])
+                                    push_force=self._force[i], command=self._reference[i] if self.task.commands.enabled
+                                    else None, command_kind=self.task.commands.command)
                 tiles.append(self._renderer.to_array())
             else:
                 tiles.append(np.full_like(tiles[0], 255))

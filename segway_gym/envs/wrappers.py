@@ -19,6 +19,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from segway_gym.envs import commands
 from segway_gym.envs.actions import validate_single
 from segway_gym.envs.reward import RewardWeights, cost_terms, reward_from_cost, total_cost
 
@@ -53,7 +54,9 @@ class ShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action):
         a = validate_single(action)
         obs, _, terminated, truncated, info = self.env.step(action)
-        terms = cost_terms(tuple(self.env.unwrapped.state), a, self.weights)
+        # A tracking task scores the step against the command in force during it (info["command"]).
+        references = commands.references(self.env.unwrapped.task.commands.command, info.get("command", 0.0))
+        terms = cost_terms(tuple(self.env.unwrapped.state), a, self.weights, *references)
         return obs, reward_from_cost(total_cost(terms), self.weights), terminated, truncated, info
 
 

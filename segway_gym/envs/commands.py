@@ -1,0 +1,115 @@
+"""What the rider asks for: a wheel speed to reach and hold, or a position to go to and stop at.
+
+A command is a piecewise-constant reference r(t): its first level at the
+reset, then a new level after each hold. Levels are uniform in
+``command_range`` (m/s for a speed, m for a position) and holds uniform in
+``command_hold`` (s); with ``command_ramp`` > 0 the reference moves towards
+each new level at that rate (m/s² or m/s) instead of jumping. Every episode
+draws its whole schedule at the reset, ``segments`` levels and holds through
+the env's generator, enough for ``command_horizon`` seconds; after that the
+last level holds.
+
+The reference enters the task in two places: the reward's position and
+velocity terms measure the error to it (:func:`segway_gym.envs.reward.cost_terms`),
+and the observation shows it after the state. Like the physics, the
+functions here serve floats and numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from segway_gym.sim.validation import interval, non_negative, positive
+
+COMMAND_KINDS = ("none", "velocity", "position")
+"""``command``: no reference (balance at the origin), a wheel speed, a wheel position."""
+
+MAX_SEGMENTS = 10_000
+
+
+@dataclass(frozen=True)
+class CommandModel:
+    """The reference of a tracking task (see the module docstring); ``command="none"`` turns it off."""
+
+    command: str = "none"
+    """What the reference is: ``"none"``, ``"velocity"`` (x_dot, m/s) or ``"position"`` (x, m)."""
+    command_range: tuple[float, float] = (-1.0, 1.0)
+    """[low, high] of each level (m/s or m)."""
+    command_hold: tuple[float, float] = (2.0, 4.0)
+    """s: [low, high] of how long each level holds."""
+    command_ramp: float = 0.0
+    """How fast the reference moves to a new level (m/s² or m/s); 0: it jumps."""
+    command_horizon: float = 10.0
+    """s: how long the drawn schedule lasts (the registered episode); then the last level holds."""
+
+    def __post_init__(self) -> None:
+        if self.command not in COMMAND_KINDS:
+            raise ValueError(f"command must be one of {COMMAND_KINDS}, got {self.command!r}")
+        set_ = object.__setattr__
+        set_(self, "command_range", interval("command_range", self.command_range, -1e6, 1e6))
+        set_(self, "command_hold", interval("command_hold", self.command_hold, 1e-3, 1e6, "s"))
+        set_(self, "command_ramp", non_negative("command_ramp", self.command_ramp, 1e6))
+        set_(self, "command_horizon", positive("command_horizon", self.command_horizon, 1e6, "s"))
+        if self.enabled and self.segments > MAX_SEGMENTS:
+            raise ValueError(f"command_horizon / command_hold[0] must be at most {MAX_SEGMENTS - 1} levels, "
+                             f"got {self.command_horizon} s / {self.command_hold[0]} s")
+
+    @property
+    def enabled(self) -> bool:
+        return self.command != "none"
+
+    @property
+    def segments(self) -> int:
+        """Levels drawn per episode: enough to cover ``command_horizon`` with the shortest holds."""
+        return 1 + math.ceil(self.command_horizon / self.command_hold[0])
+
+    @property
+    def draws(self) -> int:
+        """Uniform draws per episode: a level and a hold for each segment (none when off)."""
+        return 2 * self.segments if self.enabled else 0
+
+    def from_uniforms(self, uniforms: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The schedules of ``count`` episodes from (count, draws) uniforms: ``(starts, levels)``, each
+        (segments, count); segment j holds from step ``starts[j]`` on (``starts[0]`` is 0)."""
+        count, segments = len(uniforms), self.segments
+        pairs = uniforms.reshape(count, segments, 2)
+        low, high = self.command_range
+        levels = low + (high - low) * pairs[:, :, 0]
+        hold_low, hold_high = self.command_hold
+        holds = np.maximum(1, np.round((hold_low + (hold_high - hold_low) * pairs[:, :, 1]) / dt)).astype(np.int64)
+        starts = np.zeros((count, segments), dtype=np.int64)
+        np.cumsum(holds[:, :-1], axis=1, out=starts[:, 1:])
+        return np.ascontiguousarray(starts.T), np.ascontiguousarray(levels.T)
+
+    def max_change(self, dt: float) -> float:
+        """The most the reference moves in one step (inf: it jumps to each level)."""
+        return self.command_ramp * dt if self.command_ramp > 0 else math.inf
+
+    def env_kwargs(self) -> dict:
+        return {"command": self.command, "command_range": list(self.command_range),
+                "command_hold": list(self.command_hold), "command_ramp": self.command_ramp,
+                "command_horizon": self.command_horizon}
+
+
+def references(kind: str, command):
+    """(x_ref, v_ref) of the cost under a command of ``kind`` (:data:`COMMAND_KINDS`): the command where it
+    applies, 0 elsewhere (the origin, at rest)."""
+    return (command if kind == "position" else 0.0, command if kind == "velocity" else 0.0)
+
+
+def level_at(step, starts, levels):
+    """The level in force at ``step`` of the schedule ``(starts, levels)``, (segments,) for one episode
+    or (segments, N) with ``step`` (N,) for a batch."""
+    segment = (np.asarray(starts) <= step).sum(axis=0) - 1
+    if np.ndim(levels) == 1:
+        return float(levels[segment])
+    return np.take_along_axis(levels, segment[None], axis=0)[0]
+
+
+def ramp_towards(reference, level, max_change, minimum=min, maximum=max):
+    """The reference one step later: ``level``, or ``max_change`` closer to it.
+    ``minimum``/``maximum``: ``min``/``max`` or numpy's."""
+    return reference + minimum(maximum(level - reference, -max_change), max_change)
