@@ -2,6 +2,7 @@
 
     python bench/bench_training.py [--algos ppo sac] [--seeds 3 4 5] [--workers 2] [--out bench_results/training]
     python bench/bench_training.py --algos ppo --hyperparams tune/ppo/best.yml --out bench_results/ppo-tuned
+    python bench/bench_training.py --env SegwayGoto-v0 --workers 2 --out bench_results/goto
 
 Each algorithm's seeds run as a seed sweep of tune.py (one trial per seed, in
 OUT/ALGO/), so --workers K trains K seeds at once, and several machines can share
@@ -43,6 +44,7 @@ def meets_bar(row: dict) -> bool:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
+    parser.add_argument("--env", default="Segway-v0", help="the env id to train on (default Segway-v0)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[3, 4, 5])
     parser.add_argument("--workers", type=int, default=1, help="seeds trained at once (tune.py --workers)")
     parser.add_argument("--hyperparams", type=Path, help="hyperparameter file (one algorithm only; default: the "
@@ -58,12 +60,13 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     rows, curves, lqr_returns = [], {}, []
     for algo in args.algos:
-        sweep = Study(algo=algo, env_id="Segway-v0", name=f"bench-{algo}", out=args.out / algo,
+        sweep = Study(algo=algo, env_id=args.env, name=f"bench-{algo}", out=args.out / algo,
                       trials=len(args.seeds), seeds=args.seeds, hyperparams_path=args.hyperparams,
                       threads=args.threads)
         if not args.reuse:
             shutil.rmtree(sweep.out, ignore_errors=True)  # this script's own output: fresh runs each time
-        command = [sys.executable, str(ROOT / "tune.py"), "--algo", algo, "--seeds", *map(str, args.seeds),
+        command = [sys.executable, str(ROOT / "tune.py"), "--algo", algo, "--env", args.env,
+                   "--seeds", *map(str, args.seeds),
                    "--study", sweep.name, "--out", str(sweep.out), "--workers", str(args.workers),
                    "--threads", str(args.threads)]
         if args.hyperparams:
@@ -131,7 +134,7 @@ def main() -> None:
             else:
                 ax.axhline(float(np.mean(lqr_returns)), color="black", linestyle="--", label="LQR (same starts)")
                 named = f" ({args.hyperparams.name})" if args.hyperparams else ""
-                ax.set_title(f"{algo.upper()} on Segway-v0{named}")
+                ax.set_title(f"{algo.upper()} on {args.env}{named}")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3, which="both" if row else "major")
             ax.legend(loc="upper right" if row else "lower right")

@@ -160,6 +160,16 @@ def test_a_tracking_task_gets_its_metrics_and_its_plot(tmp_path):
     assert set(evaluation.TRACKING_METRICS) <= set(lqr)
     assert lqr["final_error"] < 0.01 and lqr["reach_time"] < pid["reach_time"]
     assert "final distance (m)" in (tmp_path / "results.md").read_text()
+    assert lqr["reached"] == 1.0
+
+
+def test_a_steady_state_error_wider_than_the_band_never_reaches():
+    tracked = np.array([[0.0, 0.5, 0.8, 0.85, 0.85, 0.85]])  # 0.15 short of the command, for good
+    r = evaluation.Rollouts(dt=0.1, max_steps=6, x=np.zeros((1, 6)), phi=np.zeros((1, 6)), torque=np.zeros((1, 6)),
+                            reward=np.ones((1, 6)), cost=np.zeros((1, 6)), lengths=np.array([6]), x_dot=tracked,
+                            command=np.ones((1, 6)), command_kind="velocity")
+    m = evaluation.tracking_metrics(r)
+    assert m["reached"] == 0.0 and np.isnan(m["reach_time"]) and m["final_error"] == pytest.approx(0.15)
 
 
 def test_tracking_metrics_on_a_known_response():
@@ -172,5 +182,5 @@ def test_tracking_metrics_on_a_known_response():
     m = evaluation.tracking_metrics(r)
     assert m["overshoot"] == pytest.approx(0.1)  # the mean of the two commands' overshoots, 0 and 0.2
     assert m["reach_time"] == pytest.approx((0.0 + 0.3) / 2)  # the first from the start; the second 3 steps
-    assert m["final_error"] == 0.0
+    assert m["final_error"] == 0.0 and m["reached"] == 1.0
     assert m["rms_tracking_error"] == pytest.approx(np.sqrt(np.mean((tracked - r.command) ** 2)))

@@ -239,9 +239,11 @@ COLUMNS = [
 
 
 TRACKING_COLUMNS = {
-    "velocity": [("rms_tracking_error", "RMS speed error (m/s)", "{:.3f}"), ("reach_time", "reach (s)", "{:.2f}"),
+    "velocity": [("rms_tracking_error", "RMS speed error (m/s)", "{:.3f}"), ("reached", "reached", "{:.0%}"),
+                 ("reach_time", "reach (s)", "{:.2f}"),
                  ("overshoot", "overshoot (m/s)", "{:.3f}"), ("final_error", "final error (m/s)", "{:.3f}")],
-    "position": [("rms_tracking_error", "RMS distance (m)", "{:.3f}"), ("reach_time", "arrive (s)", "{:.2f}"),
+    "position": [("rms_tracking_error", "RMS distance (m)", "{:.3f}"), ("reached", "arrived", "{:.0%}"),
+                 ("reach_time", "arrive (s)", "{:.2f}"),
                  ("overshoot", "overshoot (m)", "{:.3f}"), ("final_error", "final distance (m)", "{:.4f}")],
 }
 """The columns a tracking task adds (segway_gym.control.evaluation.tracking_metrics), by its command."""

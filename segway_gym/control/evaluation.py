@@ -33,7 +33,7 @@ TRACKING_BANDS = {"velocity": 0.1, "position": 0.05}
 """m/s and m: a tracking task has reached its command once the error stays within this band (until the
 next command)."""
 
-TRACKING_METRICS = ("rms_tracking_error", "reach_time", "overshoot", "final_error")
+TRACKING_METRICS = ("rms_tracking_error", "reached", "reach_time", "overshoot", "final_error")
 
 
 @dataclass
@@ -126,8 +126,10 @@ def tracking_metrics(rollouts: Rollouts) -> dict[str, float]:
     """How a policy follows a tracking task's commands (empty without one), over every episode:
 
     * ``rms_tracking_error``: RMS of x_dot - v_cmd (m/s) or x - x_target (m), over every step taken;
-    * ``reach_time``: s from each new command until the error stays within :data:`TRACKING_BANDS` until the
-      next one (the mean over the commands it reached; the episode's first command counts from the start);
+    * ``reached``: the share of the commands whose error entered :data:`TRACKING_BANDS` and stayed there
+      until the next one (a steady-state error wider than the band never reaches);
+    * ``reach_time``: s from each new command until then (the mean over the commands reached; the
+      episode's first command counts from the start);
     * ``overshoot``: how far past each new command the tracked quantity went (m/s or m, the mean over commands);
     * ``final_error``: |error| at each successful episode's last step (the mean).
 
@@ -138,7 +140,7 @@ def tracking_metrics(rollouts: Rollouts) -> dict[str, float]:
     tracked = rollouts.x_dot if rollouts.command_kind == "velocity" else rollouts.x
     band = TRACKING_BANDS[rollouts.command_kind]
     error = tracked - rollouts.command
-    reach, overshoot, final = [], [], []
+    reach, overshoot, final, commands_seen = [], [], [], 0
     for episode in range(len(error)):
         length = int(rollouts.lengths[episode])
         command, values = rollouts.command[episode, :length], tracked[episode, :length]
@@ -152,6 +154,7 @@ def tracking_metrics(rollouts: Rollouts) -> dict[str, float]:
             direction = np.sign(target - before)
             overshoot.append(max(0.0, float(np.max(direction * (values[begin:end] - target))))
                              if direction else 0.0)
+            commands_seen += 1
             outside = np.flatnonzero(np.abs(values[steady:end] - target) > band)
             if len(outside) == 0:
                 reach.append((steady - begin) * rollouts.dt)
@@ -161,6 +164,7 @@ def tracking_metrics(rollouts: Rollouts) -> dict[str, float]:
             final.append(abs(float(error[episode, length - 1])))
     return {
         "rms_tracking_error": float(np.sqrt(np.nanmean(error**2))),
+        "reached": len(reach) / commands_seen if commands_seen else float("nan"),
         "reach_time": float(np.mean(reach)) if reach else float("nan"),
         "overshoot": float(np.mean(overshoot)) if overshoot else float("nan"),
         "final_error": float(np.mean(final)) if final else float("nan"),

@@ -43,6 +43,27 @@ SegwayRobust-v0:
   learning_rate: lin_1.0e-3
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh)"
 
+# The tracking tasks start from Segway-v0's configuration. Episodes of 5 s: long enough to reach a
+# target 2 m away, or a new speed, within one. On training seeds 3-5 (bench/bench_training.py --env
+# ID) the best models earn 0.99-1.04x LQR's return; they fall in 0-5 episodes of 100 and hold the
+# commands less precisely than LQR (README "Ride").
+SegwayGoto-v0:
+  <<: *segway
+  n_timesteps: 1.0e+6
+  env_wrapper:
+    - segway_gym.envs.wrappers.ShapedReward: {velocity_weight: 0.28}
+    - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
+
+SegwayVelocity-v0:
+  <<: *segway
+  n_timesteps: 1.0e+6
+  env_wrapper:
+    - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
+  # The position does not count, and on an open path it grows to 15 m: the actor sees it a hundred
+  # times smaller (a scale keeps the zero, as the odd actor needs).
+  policy_kwargs: "dict(log_std_init=-0.15, net_arch=[64, 64], activation_fn=nn.Tanh,
+    features_extractor_class=ScaledObservation, features_extractor_kwargs=dict(scale=[100.0, 1.0, 1.0, 1.0, 1.0]))"
+
 # tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a
 # hyperparameter, a key inside a mapping (policy_kwargs.log_std_init), or an argument of an
 # env_wrapper entry (env_wrapper.ShapedReward.position_weight). {low, high} is a float range

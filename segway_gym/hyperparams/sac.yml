@@ -1,7 +1,7 @@
 # SAC on Segway-v0. Tuned with bench/bench_training.py; see README "Training".
 # An RL Baselines3 Zoo config: `python -m rl_zoo3.train --algo sac --env Segway-v0
 # --gym-packages segway_gym -conf segway_gym/hyperparams/sac.yml` and train.py read it alike.
-Segway-v0:
+Segway-v0: &sac_segway
   n_timesteps: 3.0e+4
   n_envs: 1
   # An odd actor (segway_gym.rl.symmetric): zero torque at the upright at rest. It needs an
@@ -25,11 +25,38 @@ Segway-v0:
   gradient_steps: 2   # two updates per env step: the budget is env steps, not compute
   ent_coef: auto
 
+# The tracking tasks: NOT TUNED YET, a starting point. Segway-v0's configuration with a longer
+# horizon (gamma 0.995: reaching a target 2 m away takes 3 s), 5 s episodes, and scales that fit
+# each task's observations (the last column is the command). On SegwayGoto-v0, training seed 3, its
+# 20-episode evaluations reached at best 0.93x LQR's return (cost 2.2x) within 55k steps (9 min
+# beside another run); the bar is 0.99x. 80k steps is what 15 minutes hold on these 2 cores.
+SegwayGoto-v0:
+  <<: *sac_segway
+  n_timesteps: 8.0e+4
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_kwargs=dict(scale=[1.0, 0.05, 0.5, 0.3, 1.0]))"
+  env_wrapper:
+    - segway_gym.envs.wrappers.ShapedReward: {velocity_weight: 0.28}
+    - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
+  gamma: 0.995
+
+SegwayVelocity-v0:
+  <<: *sac_segway
+  n_timesteps: 8.0e+4
+  # The position does not count and grows to 15 m on an open path: a hundred times smaller.
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_kwargs=dict(scale=[100.0, 0.05, 0.5, 0.3, 0.5]))"
+  env_wrapper:
+    - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
+  gamma: 0.995
+
 # train.py's own settings, which RL Zoo does not read (it evaluates every 10k steps by default;
 # pass --eval-freq 2000 to rl_zoo3.train for the same).
 train.py:
   Segway-v0:
     eval_freq: 2000   # SAC peaks and then drifts within 30k steps: evaluate often, keep the best
+  SegwayGoto-v0:
+    eval_freq: 5000
+  SegwayVelocity-v0:
+    eval_freq: 5000
 
 # tune.py's search space (see ppo.yml for the format), centred on the configuration above.
 search:
