@@ -261,3 +261,32 @@ def test_export_py_refuses_in_one_line(ppo_run, tmp_path, args, message):
     result = script(str(ROOT / "export.py"), str(ppo_run / "model.zip"), *args)
     assert result.returncode == 2 and message in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command, column", [("position", 0), ("velocity", 2)])
+def test_error_coordinates_export_and_hold_every_command_exactly(command, column, tmp_path):
+    """ErrorObservation folds into the first layer; at any held command (upright, at the target or the speed)
+    the odd actor's torque is exactly zero, whatever the command."""
+    from segway_gym.envs.registration import env_kwargs
+    from segway_gym.rl.symmetric import ErrorObservation
+
+    torch.set_num_threads(1)
+    task = env_kwargs("SegwayGoto-v0" if command == "position" else "SegwayVelocity-v0")
+    venv = SegwaySB3VecEnv(num_envs=2, seed=1, **task)
+    scale = [1.0e9 if command == "velocity" else 1.0, 1.0, 1.0, 1.0]
+    kwargs = {**TANH, "features_extractor_class": ErrorObservation,
+              "features_extractor_kwargs": {"command": command, "scale": scale}}
+    model = PPO(MirrorActorCriticPolicy, venv, seed=0, device="cpu", n_steps=64, batch_size=64, policy_kwargs=kwargs)
+    model.learn(256)
+    obs = np.random.default_rng(0).normal(size=(2000, 5)) * [0.6, 0.4, 2.0, 4.0, 1.0]
+    expected = model.predict(obs.astype(np.float32), deterministic=True)[0]
+    for fmt in (".npz", ".onnx"):
+        policy = exported_as(from_sb3(model, algo="ppo"), fmt, tmp_path / "not" / "there")  # write makes it
+        np.testing.assert_allclose(policy(obs), expected, rtol=0, atol=TOLERANCE)
+    held = np.zeros((5, 5))
+    held[:, 4] = held[:, column] = [-1.5, -0.5, 0.3, 1.0, 1.5]
+    if command == "velocity":
+        held[:, 0] = [0.0, 3.0, -7.0, 12.0, 15.0]  # anywhere on the open path
+    np.testing.assert_allclose(model.predict(held.astype(np.float32), deterministic=True)[0], 0.0, atol=1e-6)
+    with pytest.raises(ValueError, match="command in observation column 4"):
+        ErrorObservation(venv.observation_space.__class__(-1, 1, (4,)), "position")

@@ -78,10 +78,13 @@ def test_kill_minus_9_then_resume_loses_nothing(tmp_path, fast, total, kill_afte
     process = start(*fast, "--timesteps", str(total), "--out", str(out))
     wait_for(lambda: len(rows(out / "evaluations.csv")) >= kill_after_rows or process.poll() is not None)
     time.sleep(0.3 * kill_after_rows)  # somewhere between two evaluations
+    ended_by_itself = process.poll()
     process.send_signal(signal.SIGKILL)
-    process.wait()
+    _, stderr = process.communicate()
     before_rows, before_monitor = rows(out / "evaluations.csv"), monitor_lines(out)
-    assert (out / "run.lock").exists() and list((out / "checkpoints").glob("rolling_*_steps.zip"))
+    # Once seen failing under load (no run.lock): say how the run ended, to tell a race from a crash.
+    assert (out / "run.lock").exists() and list((out / "checkpoints").glob("rolling_*_steps.zip")), (
+        f"ended by itself: {ended_by_itself}, rows {len(before_rows)}, stderr: {stderr[-2000:]}")
     result = script("train.py", "--resume", str(out), "--no-progress")
     assert result.returncode == 0, result.stderr
     check_nothing_lost(out, before_rows, before_monitor, total)

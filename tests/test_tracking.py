@@ -155,7 +155,7 @@ def step_response(env_id: str, policy_name: str, target: float) -> tuple[np.ndar
     policy = controllers.lqr(task) if policy_name == "lqr" else controllers.pd(task)
     env = SegwayEnv(**kwargs)
     obs, _ = env.reset(seed=0)
-    column = controllers.COMMAND_COLUMNS[task.commands.command]
+    column = commands.STATE_COLUMNS[task.commands.command]
     tracked = []
     for _ in range(1000):
         obs, _, terminated, _, _ = env.step(policy(obs))

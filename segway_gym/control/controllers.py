@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from segway_gym.envs.commands import STATE_COLUMNS
 from segway_gym.envs.task import SegwayTask
 from segway_gym.sim import physics
 
@@ -33,10 +34,6 @@ def _shape_action(action: np.ndarray, single: bool) -> np.ndarray:
     return action[0] if single else action
 
 
-COMMAND_COLUMNS = {"position": 0, "velocity": 2}
-"""The state column (x or x_dot) that a tracking task's command (observation column 4) is a reference for."""
-
-
 class LinearStateFeedback:
     """a = clip(-K·(s - s_ref), -1, 1) for a gain K of shape (4,) in action units per state unit.
 
@@ -46,8 +43,8 @@ class LinearStateFeedback:
 
     def __init__(self, gain, command: str | None = None):
         self.gain = np.asarray(gain, dtype=np.float64).reshape(4)
-        if command not in (None, *COMMAND_COLUMNS):
-            raise ValueError(f"command must be None or one of {tuple(COMMAND_COLUMNS)}, got {command!r}")
+        if command not in (None, *STATE_COLUMNS):
+            raise ValueError(f"command must be None or one of {tuple(STATE_COLUMNS)}, got {command!r}")
         self.command = command
 
     def __call__(self, observation) -> np.ndarray:
@@ -58,7 +55,7 @@ class LinearStateFeedback:
                 raise ValueError(f"a tracking controller needs the command in observation column 4, "
                                  f"got shape {full.shape}")
             obs = obs.copy()
-            obs[:, COMMAND_COLUMNS[self.command]] -= full[:, 4]
+            obs[:, STATE_COLUMNS[self.command]] -= full[:, 4]
         return _shape_action(-(obs @ self.gain), single)
 
 

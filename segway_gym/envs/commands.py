@@ -27,6 +27,9 @@ from segway_gym.sim.validation import interval, non_negative, positive
 COMMAND_KINDS = ("none", "velocity", "position")
 """``command``: no reference (balance at the origin), a wheel speed, a wheel position."""
 
+STATE_COLUMNS = {"position": 0, "velocity": 2}
+"""The state component (x or x_dot) that each kind of command is a reference for."""
+
 MAX_SEGMENTS = 10_000
 
 

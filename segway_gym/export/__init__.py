@@ -17,8 +17,11 @@ LOADABLE = (".npz", ".onnx")
 
 
 def write(policy: ExportedPolicy, path: str | Path) -> list[Path]:
-    """Write ``policy`` in the format the suffix of ``path`` names; returns the files written."""
+    """Write ``policy`` in the format the suffix of ``path`` names (making its folder if need be); returns the
+    files written."""
     path = Path(path)
+    if path.suffix in SUFFIXES:
+        path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".npz":
         return [policy.save(path)]
     if path.suffix == ".onnx":

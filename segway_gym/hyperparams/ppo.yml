@@ -45,14 +45,21 @@ SegwayRobust-v0:
 
 # The tracking tasks start from Segway-v0's configuration. Episodes of 5 s: long enough to reach a
 # target 2 m away, or a new speed, within one. On training seeds 3-5 (bench/bench_training.py --env
-# ID) the best models earn 0.99-1.04x LQR's return; they fall in 0-5 episodes of 100 and hold the
-# commands less precisely than LQR (README "Ride").
+# ID) the best models earn 0.99-1.04x LQR's return and fall in 0-5 episodes of 100; the speed agent
+# holds its commands less precisely than LQR (README "Ride").
 SegwayGoto-v0:
   <<: *segway
   n_timesteps: 1.0e+6
   env_wrapper:
     - segway_gym.envs.wrappers.ShapedReward: {velocity_weight: 0.28}
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
+  # The actor sees the distance to the target, not the two positions (segway_gym.rl.symmetric.
+  # ErrorObservation): every target is then the origin, where the odd actor's torque is exactly zero,
+  # so it stops at the target (on seed 3: 100% of the targets reached within 5 cm, against 26%
+  # when it saw x and x_target).
+  policy_kwargs: "dict(log_std_init=-0.15, net_arch=[64, 64], activation_fn=nn.Tanh,
+    features_extractor_class=ErrorObservation, features_extractor_kwargs=dict(command='position',
+    scale=[1.0, 1.0, 1.0, 1.0]))"
 
 SegwayVelocity-v0:
   <<: *segway

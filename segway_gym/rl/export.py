@@ -44,18 +44,21 @@ def _layers(module, where: str) -> list[tuple]:
                       f"LeakyReLU, Hardtanh, Softsign, Identity)")
 
 
-def _feature_scale(extractor, size: int) -> np.ndarray:
-    """The per-component divisor of the actor's features extractor (1 for SB3's FlattenExtractor)."""
+def _feature_scale(extractor, size: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """The per-component divisor of the actor's features extractor (1 for SB3's FlattenExtractor), and the
+    matrix of a linear one (ErrorObservation; else None), which the first layer absorbs."""
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
-    from segway_gym.rl.symmetric import ScaledObservation
+    from segway_gym.rl.symmetric import ErrorObservation, ScaledObservation
 
     if isinstance(extractor, FlattenExtractor):
-        return np.ones(size)
+        return np.ones(size), None
     if isinstance(extractor, ScaledObservation):
-        return extractor.scale.detach().cpu().numpy().astype(np.float64)
+        return extractor.scale.detach().cpu().numpy().astype(np.float64), None
+    if isinstance(extractor, ErrorObservation):
+        return np.ones(size), extractor.matrix.detach().cpu().numpy().astype(np.float64)
     raise ExportError(f"features extractor {type(extractor).__name__} cannot be exported "
-                      f"(supported: FlattenExtractor, ScaledObservation)")
+                      f"(supported: FlattenExtractor, ScaledObservation, ErrorObservation)")
 
 
 def _actor(policy) -> tuple[object, list[tuple], str]:
@@ -107,9 +110,15 @@ def from_sb3(model, vecnormalize=None, **metadata) -> ExportedPolicy:
         raise ExportError("only Box observation and action spaces can be exported")
     size = int(np.prod(policy.observation_space.shape))
     extractor, layers, post = _actor(policy)
-    scale = _feature_scale(extractor, size)
+    scale, matrix = _feature_scale(extractor, size)
+    if matrix is not None:
+        if not layers or layers[0][0] != "linear":
+            raise ExportError("a linear features extractor needs a first Linear layer to fold into")
+        layers[0] = ("linear", layers[0][1] @ matrix, layers[0][2])  # W·(M·obs) = (W·M)·obs
     offset, clip = np.zeros(size), None
     if vecnormalize is not None and vecnormalize.norm_obs:
+        if matrix is not None:
+            raise ExportError("VecNormalize before an ErrorObservation extractor cannot be exported")
         if not np.all(scale == 1.0) and vecnormalize.clip_obs is not None:
             raise ExportError("VecNormalize's clipping before a ScaledObservation extractor cannot be exported")
         offset = np.asarray(vecnormalize.obs_rms.mean, dtype=np.float64)

@@ -28,6 +28,8 @@ from stable_baselines3.td3.policies import Actor as TD3Actor
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 
+from segway_gym.envs.commands import STATE_COLUMNS
+
 
 class ScaledObservation(BaseFeaturesExtractor):
     """Divides each observation component by a fixed scale: normalisation that keeps the zero.
@@ -47,6 +49,44 @@ class ScaledObservation(BaseFeaturesExtractor):
 
     def forward(self, observations):
         return observations.flatten(1) / self.scale
+
+
+class ErrorObservation(BaseFeaturesExtractor):
+    """A tracking task's observation in error coordinates: a fixed linear map, so odd, whose zero is the held
+    command.
+
+    It subtracts the command (observation column 4) from the state column it is a reference for (x for
+    ``command="position"``, x_dot for ``"velocity"``), divides the state by ``scale`` (as
+    :class:`ScaledObservation`) and drops the command column; observed actions pass through. The model is
+    invariant under a shift of x and of x_dot, so nothing else about the command matters to a policy,
+    and at a held command (upright at the target, or at the speed) the features are all zero: the odd
+    actor's torque there is exactly zero, as LQR's on the error is.
+
+    ``policy_kwargs: {features_extractor_class: ErrorObservation, features_extractor_kwargs:
+    {command: position, scale: [1.0, 1.0, 1.0, 1.0]}}``
+    """
+
+    def __init__(self, observation_space, command: str, scale=(1.0, 1.0, 1.0, 1.0)):
+        size = int(observation_space.shape[0])
+        super().__init__(observation_space, features_dim=size - 1)
+        if command not in STATE_COLUMNS:
+            raise ValueError(f"command must be one of {tuple(STATE_COLUMNS)}, got {command!r}")
+        if size < 5:
+            raise ValueError(f"ErrorObservation needs the command in observation column 4, got {size} columns")
+        scale = torch.as_tensor(scale, dtype=torch.float32).reshape(-1)
+        if scale.shape != (4,) or not bool(torch.all(scale > 0)):
+            raise ValueError(f"scale must be 4 positive numbers, got {scale.tolist()}")
+        matrix = torch.zeros(size - 1, size)
+        for k in range(4):
+            matrix[k, k] = 1.0 / scale[k]
+        column = STATE_COLUMNS[command]
+        matrix[column, 4] = -1.0 / scale[column]
+        for k in range(4, size - 1):
+            matrix[k, k + 1] = 1.0  # the observed actions
+        self.register_buffer("matrix", matrix)
+
+    def forward(self, observations):
+        return observations.flatten(1) @ self.matrix.T
 
 
 ODD_ACTIVATIONS = (nn.Tanh, nn.Identity, nn.Hardtanh, nn.Softsign, nn.Tanhshrink)
@@ -117,5 +157,6 @@ POLICIES = {
     "MirrorTD3Policy": (MirrorTD3Policy, ("td3",)),
 }
 """Policy names a hyperparameter file may use, with the algorithms each serves."""
-FEATURES_EXTRACTORS = {"ScaledObservation": ScaledObservation, "FlattenExtractor": FlattenExtractor}
+FEATURES_EXTRACTORS = {"ScaledObservation": ScaledObservation, "ErrorObservation": ErrorObservation,
+                       "FlattenExtractor": FlattenExtractor}
 """Features extractors a hyperparameter file may name."""
