@@ -114,15 +114,11 @@ def lqr_design(task: SegwayTask | None = None) -> LQRDesign:
     return LQRDesign(a, b, ad, bd, q, r, gain, eig)
 
 
-def _command(task: SegwayTask) -> str | None:
-    return task.commands.command if task.commands.enabled else None
-
-
 def lqr(task: SegwayTask | None = None) -> LinearStateFeedback:
     """The LQR policy for ``task`` (default task if None), saturated at the motor limit; on a tracking task
     it regulates the error to the command (:func:`lqr_design`)."""
     task = SegwayTask() if task is None else task
-    return LinearStateFeedback(lqr_design(task).gain, _command(task))
+    return LinearStateFeedback(lqr_design(task).gain, task.commands.kind)
 
 
 def delayed_model(design: LQRDesign, time_constant: float, delay: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -224,7 +220,7 @@ def pd(task: SegwayTask | None = None, tilt_gain: float = 3.0, tilt_rate_gain: f
     task = SegwayTask() if task is None else task
     if task.commands.enabled and task.weights.position_weight == 0:
         position_gain = 0.0
-    return LinearStateFeedback([-position_gain, -tilt_gain, -velocity_gain, -tilt_rate_gain], _command(task))
+    return LinearStateFeedback([-position_gain, -tilt_gain, -velocity_gain, -tilt_rate_gain], task.commands.kind)
 
 
 class ZeroPolicy:

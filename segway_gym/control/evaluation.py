@@ -76,7 +76,7 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
     """
     episodes = len(starts)
     env = SegwayVectorEnv(num_envs=episodes, max_episode_steps=max_steps, **env_kwargs)
-    kind = env.task.commands.command if env.task.commands.enabled else None
+    kind = env.task.commands.kind
     obs, _ = env.reset(seed=seed, options={"state": starts})
     if hasattr(policy, "reset"):
         policy.reset(episodes)
@@ -144,9 +144,9 @@ def tracking_metrics(rollouts: Rollouts) -> dict[str, float]:
     for episode in range(len(error)):
         length = int(rollouts.lengths[episode])
         command, values = rollouts.command[episode, :length], tracked[episode, :length]
-        changed = np.flatnonzero(np.abs(np.diff(command)) > 1e-12) + 1
+        changed = set((np.flatnonzero(np.abs(np.diff(command)) > 1e-12) + 1).tolist())
         # Segments: from each steady command's first step to the next change; the ramp between is the transition.
-        boundaries = [0, *[int(k) for k in changed if k - 1 not in changed], length]
+        boundaries = [0, *sorted(k for k in changed if k - 1 not in changed), length]
         for begin, end in zip(boundaries[:-1], boundaries[1:], strict=True):
             steady = begin + int(np.argmax(np.abs(np.diff(command[begin:end], append=command[end - 1])) <= 1e-12))
             before = values[begin - 1] if begin > 0 else values[0]

@@ -31,6 +31,7 @@ STATE_COLUMNS = {"position": 0, "velocity": 2}
 """The state component (x or x_dot) that each kind of command is a reference for."""
 
 MAX_SEGMENTS = 10_000
+"""The most levels an episode may draw (command_horizon / command_hold[0] + 1)."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,11 @@ class CommandModel:
     @property
     def enabled(self) -> bool:
         return self.command != "none"
+
+    @property
+    def kind(self) -> str | None:
+        """``"velocity"`` or ``"position"``; None when there is no command."""
+        return self.command if self.enabled else None
 
     @property
     def segments(self) -> int:
@@ -112,7 +118,9 @@ def level_at(step, starts, levels):
     return np.take_along_axis(levels, segment[None], axis=0)[0]
 
 
-def ramp_towards(reference, level, max_change, minimum=min, maximum=max):
-    """The reference one step later: ``level``, or ``max_change`` closer to it.
-    ``minimum``/``maximum``: ``min``/``max`` or numpy's."""
+def next_reference(reference, step, schedule, max_change, minimum=min, maximum=max):
+    """The reference at ``step``: the level the schedule ``(starts, levels)`` has in force then
+    (:func:`level_at`), or ``max_change`` closer to it from ``reference`` (a ramp). Floats for one episode,
+    arrays for a batch; ``minimum``/``maximum``: ``min``/``max`` or numpy's."""
+    level = level_at(step, *schedule)
     return reference + minimum(maximum(level - reference, -max_change), max_change)

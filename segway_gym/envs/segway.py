@@ -77,7 +77,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     | 1 | body tilt phi from the upright (+ leans towards +x) | -float32 max | float32 max | rad |
     | 2 | wheel velocity x_dot | -float32 max | float32 max | m/s |
     | 3 | tilt rate phi_dot | -float32 max | float32 max | rad/s |
-    | 4 | the command (tracking tasks only): v_cmd or x_target | command_range | | m/s or m |
+    | 4 | the command (tracking tasks only): v_cmd or x_target | command_range[0] | command_range[1] | m/s or m |
     | 4 + c + j | the action of j steps ago (``observe_actions`` of them; c = 1 with a command) | -1 | 1 | |
 
     The command shown is the one in force for the next step.
@@ -223,7 +223,7 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._max_torque = self._params.max_torque
         self._reports_push = task.pushes.enabled
         self._noisy_components = task.sensor.noisy_components
-        self._command_kind = task.commands.command
+        self._command_kind = task.commands.kind
         self._max_command_change = task.commands.max_change(task.dt)
 
         self._state: tuple[float, float, float, float] | None = None
@@ -311,8 +311,8 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         reward = reward_from_cost(cost, self._weights)
         info_command = self._reference
         if self._schedule is not None:  # the command of the next step, which the observation shows
-            level = commands.level_at(self._elapsed_steps, *self._schedule)
-            self._reference = commands.ramp_towards(self._reference, level, self._max_command_change)
+            self._reference = commands.next_reference(self._reference, self._elapsed_steps, self._schedule,
+                                                      self._max_command_change)
         if self._nominal:
             obs = np.array(state, dtype=np.float32) if not terminated else self._terminal_observation(state)
         else:

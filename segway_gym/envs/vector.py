@@ -130,6 +130,10 @@ class SegwayVectorEnv(VectorEnv):
         self._weights_tuple = self.task.weights.as_tuple()
         self._machine_rows = self.task.machine.rows
         self._nominal_machine = (physics.model(self.task.params), self.task.params.max_torque)
+        # Whether the numba kernel writes the torque: only where it is more than command × max_torque.
+        actuator = self.task.actuator
+        self._torque_in_kernel = (self.task.machine.enabled or actuator.motor_time_constant > 0
+                                  or actuator.torque_noise > 0)
 
         n, task = self.num_envs, self.task
         self._state: np.ndarray | None = None  # (4, num_envs): rows x, phi, x_dot, phi_dot
@@ -251,9 +255,8 @@ class SegwayVectorEnv(VectorEnv):
                 next_pushes = ended, task.pushes.schedule(rng, upcoming[ended], task.dt)
         if task.commands.enabled:  # the step is scored against the command in force; the next one is shown
             self._scored_reference[:] = self._reference
-            level = commands.level_at(self._steps + 1, *self._schedule)
-            self._reference[:] = commands.ramp_towards(self._reference, level, task.commands.max_change(task.dt),
-                                                       np.minimum, np.maximum)
+            self._reference[:] = commands.next_reference(self._reference, self._steps + 1, self._schedule,
+                                                         task.commands.max_change(task.dt), np.minimum, np.maximum)
         if self._threads is not None:
             self._threads.begin()
         numba = self.backend == "numba"
@@ -308,18 +311,13 @@ class SegwayVectorEnv(VectorEnv):
         params = ParamsTuple(*self._machine)
         return physics.model(params), params.max_torque
 
-    def _torque_in_kernel(self) -> bool:
-        """Whether the numba kernel writes the torque: only where it is more than command × max_torque."""
-        actuator = self.task.actuator
-        return self.task.machine.enabled or actuator.motor_time_constant > 0 or actuator.torque_noise > 0
-
     def _physics_arguments(self, a: np.ndarray, advance: bool) -> tuple:
         """The physics arguments of :func:`segway_gym.envs.kernels.step` (``dt`` None: no physics):
         None for each model that is off, so that numba compiles it out."""
         task = self.task
         actuator, pushes = task.actuator, task.pushes.enabled
         return (self._state, a, *self._nominal_machine, task.dt if advance else None, task.substeps,
-                self._torque if self._torque_in_kernel() else None,
+                self._torque if self._torque_in_kernel else None,
                 self._machine if task.machine.enabled else None,
                 self._history if task.history_length > 1 or task.observe_actions else None, actuator.action_delay,
                 self._torque_noise[:, 0] if actuator.torque_noise > 0 else None, actuator.torque_noise,
@@ -370,7 +368,7 @@ class SegwayVectorEnv(VectorEnv):
         # (x_ref, v_ref) of the cost: this step's command where it applies; None (the origin) for the kernel.
         position_reference, velocity_reference = (
             r if isinstance(r, np.ndarray) else None
-            for r in commands.references(task.commands.command, self._scored_reference))
+            for r in commands.references(task.commands.kind, self._scored_reference))
         if self.backend == "numba":
             terms = np.empty((6, n))  # fresh each step: info holds views of its rows
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
@@ -381,7 +379,7 @@ class SegwayVectorEnv(VectorEnv):
                                 self._obs_noise if sensor.noisy else None, sensor.obs_noise,
                                 sensor.position_resolution, position_reference, velocity_reference,
                                 self._reference if task.commands.enabled else None)
-            if advance and not self._torque_in_kernel():
+            if advance and not self._torque_in_kernel:
                 np.multiply(self._history[task.actuator.action_delay] if task.history_length > 1 else a,
                             task.params.max_torque, out=self._torque)
             cost = terms[5]
