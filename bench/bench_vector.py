@@ -59,14 +59,18 @@ def bare_kernel(backend: str, n: int, rng: np.random.Generator):
         return lambda: physics.integrate(rows, torque, 0.01, 1, params, np.sin, np.cos)
     import numba
 
-    from segway_gym.envs import kernels  # noqa: F401  (registers physics.py's functions with numba)
+    from segway_gym.envs import kernels
 
-    @numba.njit(parallel=True)
+    step, sin, cos = kernels.integrate, kernels.sin, kernels.cos  # the env kernel's own physics, inlined
+
+    @numba.njit(parallel=True, fastmath={"contract"})
     def integrate(state, torque, params):
         for i in numba.prange(state.shape[1]):
-            s = physics.integrate((state[0, i], state[1, i], state[2, i], state[3, i]), torque[i], 0.01, 1, params)
-            for k in range(4):
-                state[k, i] = s[k]
+            s = step((state[0, i], state[1, i], state[2, i], state[3, i]), torque[i], 0.01, 1, params, sin, cos, 0.0)
+            state[0, i] = s[0]  # row by row, as kernels.step writes them
+            state[1, i] = s[1]
+            state[2, i] = s[2]
+            state[3, i] = s[3]
 
     return lambda: integrate(state, torque, params)
 

@@ -289,7 +289,9 @@ arithmetic in the second step."""
 def test_a_diverging_simulation_ends_the_episode_alike_in_both_envs():
     """A valid step cannot overflow (from inside the limits, one step of EXTREME grows the state ~1e17-fold),
     but stepping on past the end of an episode can. Both envs step such a state alike: the episode ends,
-    the observation stays in the space, the reward is the worst one, and one warning says why."""
+    the observation stays in the space, the reward is the worst one, and one warning says why. The numpy
+    backend gives the single env's numbers; the numba backend's sine is exact only for |phi| < 1.6e6 rad
+    (segway_gym.sim.trig), and this state's phi is 1.5e27 rad, so it reaches another non-finite state."""
     from segway_gym import SegwayVectorEnv
 
     single = SegwayEnv(**EXTREME)
@@ -307,9 +309,10 @@ def test_a_diverging_simulation_ends_the_episode_alike_in_both_envs():
         with pytest.warns(UserWarning, match="diverged"):
             batch_obs, batch_reward, batch_terminated, _, _ = batch.step(np.zeros((1, 1), dtype=np.float32))
         assert batch_terminated[0] and batch.single_observation_space.contains(batch_obs[0])
-        np.testing.assert_array_equal(batch_obs[0], obs)
-        np.testing.assert_array_equal(batch.state[0], single.state)
-        assert batch_reward[0] == reward
+        assert batch_reward[0] == reward and not np.all(np.isfinite(batch.state[0]))
+        if backend == "numpy":
+            np.testing.assert_array_equal(batch_obs[0], obs)
+            np.testing.assert_array_equal(batch.state[0], single.state)
 
 
 def states_of(env):

@@ -266,3 +266,39 @@ def test_params_are_frozen_and_replace_validates():
         p.replace(wheel_radius=-1)
     with pytest.raises(ValueError, match="unknown"):
         p.replace(mass=1)
+
+
+def ulps_off(value, reference):
+    """|value - reference| in units of the reference's last place (ULP), element-wise."""
+    return np.abs(value - reference) / np.spacing(np.abs(reference))
+
+
+@pytest.mark.parametrize("name", ["sin", "cos"])
+def test_the_branch_free_trig_is_within_two_ulp_of_the_c_library(name):
+    """segway_gym.sim.trig, which the numba kernels hand the physics: checked against numpy's (the C
+    library's) on every quadrant up to the documented range, and next to its zeros at k·π/2."""
+    from segway_gym.sim import trig
+
+    ours, reference = getattr(trig, name), getattr(np, name)
+    for bound in (1.0, 10.0, 1e3, 1.6e6):
+        x = RNG.uniform(-bound, bound, 200_000)
+        assert ulps_off(ours(x), reference(x)).max() <= 2.0, bound
+    multiples = np.arange(-1_000_000, 1_000_000, 7.0) * (np.pi / 2)
+    assert np.abs(ours(multiples) - reference(multiples)).max() < 1e-24
+    for nudge in (1e-9, 1e-5):
+        assert ulps_off(ours(multiples + nudge), reference(multiples + nudge)).max() <= 2.0
+    # The same function serves floats (here against math) and gives NaN where math refuses.
+    for x in (0.0, 0.3, -2.0, math.pi, 1e5):
+        assert ulps_off(ours(x), getattr(math, name)(x)) <= 2.0 or abs(ours(x) - getattr(math, name)(x)) < 1e-24
+    assert all(math.isnan(ours(x)) for x in (math.nan, math.inf, -math.inf))
+
+
+def test_an_rk4_step_with_the_branch_free_trig_matches_the_c_librarys():
+    from segway_gym.sim import trig
+
+    segway = physics.model(SegwayParams())
+    states = tuple(RNG.uniform(-1, 1, (4, 1000)) * np.array([[1.0], [0.5], [2.0], [3.0]]))
+    torque = RNG.uniform(-200, 200, 1000)
+    ours = physics.integrate(states, torque, 0.01, 2, segway, trig.sin, trig.cos)
+    reference = physics.integrate(states, torque, 0.01, 2, segway, np.sin, np.cos)
+    np.testing.assert_allclose(ours, reference, rtol=1e-14, atol=1e-15)

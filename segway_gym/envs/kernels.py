@@ -3,7 +3,10 @@
 Nothing here restates a formula. numba's ``register_jitable`` lets compiled code
 call the plain Python functions of :mod:`segway_gym.sim.physics`,
 :mod:`segway_gym.sim.disturbances` and :mod:`segway_gym.envs.reward` as they
-are, with their default ``math`` functions. :func:`step` applies them env by
+are. The physics is handed the branch-free sine and cosine of
+:mod:`segway_gym.sim.trig` (within 2 ulp of ``math``'s), with which LLVM
+vectorises the physics loop: four envs per instruction, about twice as fast
+as with the C library's scalar ``sincos``. :func:`step` applies them env by
 env, in parallel over the cores, in one compiled call per step of the batch: a
 loop over the actuator, the push and the four RK4 stages, then one over the
 sensor, the reward and the termination. One call pays numba's dispatch once and
@@ -17,16 +20,19 @@ Gaussian sampler gives exactly numpy's ``standard_normal`` stream, so both
 backends see the same noise, at a third of numpy's cost per draw.
 
 Needs ``pip install "segway-gym[fast]"``. Costs: importing numba (about 0.5 s)
-and compiling on first use (a few seconds, then loaded from numba's on-disk
-cache, ``cache=True``). numba's cache key is the kernel's own bytecode and
-closure, not the modules it compiles in; the kernels therefore close over a
-digest of those modules' sources, so that editing the physics recompiles them.
+and compiling each variant of the kernel on first use (about 10 s: the inlined
+RK4 step is large), then loaded from numba's on-disk cache (``cache=True``,
+0.5 s). numba's cache key is the kernel's own bytecode and closure, not the
+modules it compiles in; the kernels therefore close over a digest of those
+modules' sources, so that editing the physics recompiles them.
 """
 
 from __future__ import annotations
 
 import hashlib
 import inspect
+import math
+import types
 
 import numba
 import numpy as np
@@ -34,7 +40,7 @@ from numba.extending import register_jitable
 
 from segway_gym.envs import reward as reward_module
 from segway_gym.envs import task
-from segway_gym.sim import disturbances, physics
+from segway_gym.sim import disturbances, physics, trig
 from segway_gym.sim.params import ParamsTuple
 
 for _function in (physics.model, physics.mass_matrix, physics.forcing, physics.equations_of_motion,
@@ -45,10 +51,37 @@ for _function in (physics.model, physics.mass_matrix, physics.forcing, physics.e
                   reward_module.reward_from_cost, task.is_terminal, task.in_bounds):
     register_jitable(_function)
 
+
+def inlined(module, names):
+    """``module``'s functions ``names``, compiled with ``numba.njit(inline="always")``: their own code
+    objects, under a copy of the module's globals in which these names are the compiled versions, so
+    that they call each other inlined. {name: dispatcher}.
+
+    Why: the physics loop vectorises only if the whole RK4 step is one piece of code by the time LLVM
+    sees it; left as calls (LLVM does not inline a function that large), the loop stays scalar, about
+    twice as slow. numba inlines ``njit(inline="always")`` calls in its untyped IR, in about a second;
+    ``register_jitable(inline="always")`` inlines in the typed IR and re-types the kernel at every call
+    site: minutes per kernel, and an internal error with the robust models.
+    """
+    namespace = dict(vars(module))
+    for name in names:
+        function = getattr(module, name)
+        copy = types.FunctionType(function.__code__, namespace, name, function.__defaults__, function.__closure__)
+        namespace[name] = numba.njit(inline="always", fastmath={"contract"})(copy)
+    return {name: namespace[name] for name in names}
+
+
+_trig = inlined(trig, ("reduce", "_pick", "sin", "cos"))
+_physics = inlined(physics, ("mass_matrix", "forcing", "equations_of_motion", "accelerations",
+                             "state_derivative", "rk4_stages", "integrate", "kinetic_energy", "potential_energy",
+                             "mechanical_energy"))
+sin, cos = _trig["sin"], _trig["cos"]
+integrate, mechanical_energy = _physics["integrate"], _physics["mechanical_energy"]
+
 OBSERVATION_BOUND = task.OBSERVATION_BOUND
 
 SOURCES_DIGEST = hashlib.sha256(b"".join(
-    inspect.getsource(module).encode() for module in (physics, disturbances, reward_module, task))).hexdigest()
+    inspect.getsource(module).encode() for module in (physics, disturbances, reward_module, task, trig))).hexdigest()
 """A digest of the modules the kernels compile in; part of their cache key (see above)."""
 
 
@@ -86,8 +119,10 @@ def _kernels(digest: str):
              torque_noise, pushes, steps, force, time_constant, restart, starts,
              weights, tilt_limit, track_limit, obs, terms, energy, reward, terminated,
              tilt_bias, obs_noise_draws, obs_noise, position_resolution, position_reference, velocity_reference,
-             shown_reference):
+             shown_reference, command_torque, max_episode_steps, truncated, ended):
         """One step of every env, in place: the physics, the restarts, then what each env returns.
+
+        Returns the number of envs whose energy is not finite (a diverged state).
 
         The models that are off are passed as None, and numba compiles them out of
         the loops: the nominal physics loop reads the state and the action and
@@ -114,6 +149,12 @@ def _kernels(digest: str):
         Restarts: the envs of ``restart`` (an index array, or None) are put at ``starts`` (4, len(restart)),
         their torque, action history and push at zero. They went through the physics loop too and are
         overwritten: skipping them would put a test in that loop.
+
+        The episode bookkeeping of a step (with physics) is done in the second loop, which is scalar
+        anyway: ``steps`` (N,) counts on (a restarted env's from 0), ``command_torque`` (N,), unless None,
+        receives the command × ``max_torque`` (the applied torque, where ``torque`` is None), and
+        ``truncated`` (N,) and ``ended`` (N, terminated or truncated) are written; a restarted env
+        returns reward 0, not terminated, not truncated (the NEXT_STEP autoreset).
 
         Then, env by env: ``terms`` (6, N: the five cost terms and their sum), ``energy`` (N,) T + U,
         ``reward`` (N,) and ``terminated`` (N,) from the true (4, N) ``state``; and ``obs`` (N, 4 + L)
@@ -148,10 +189,12 @@ def _kernels(digest: str):
                     push = 0.0
                 s = (state[0, i], state[1, i], state[2, i], state[3, i])
                 if time_constant is not None:
+                    # math's sin and cos: a loop that writes the torque is scalar anyway, and the inlined
+                    # lagged step trips numba's array analysis.
                     moved, applied = physics.integrate_lagged(s, torque[i], command, time_constant, dt, substeps,
                                                               segway_i, force=push)
                 else:
-                    moved = physics.integrate(s, command, dt, substeps, segway_i, force=push)
+                    moved = integrate(s, command, dt, substeps, segway_i, sin, cos, push)
                     applied = command
                 if torque is not None:
                     torque[i] = applied
@@ -171,7 +214,10 @@ def _kernels(digest: str):
                         history[k, i] = 0.0
                 if force is not None:
                     force[i] = 0.0
+                if dt is not None:
+                    steps[i] = -1  # counted on to 0 below, where it marks the restart
         first_action = 4 if shown_reference is None else 5
+        diverged = 0
         for i in numba.prange(state.shape[1]):
             s = (state[0, i], state[1, i], state[2, i], state[3, i])
             segway_i = machine_at(machines, i)[0] if machines is not None else segway
@@ -186,9 +232,20 @@ def _kernels(digest: str):
                 terms[k, i] = costs[k]
             terms[5, i] = cost
             reward[i] = reward_module.reward_from_cost(cost, weights)
-            energy[i] = physics.mechanical_energy(s, segway_i)
+            energy[i] = mechanical_energy(s, segway_i, cos)
+            if not math.isfinite(energy[i]):  # finite exactly when the state is
+                diverged += 1
             done = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
             terminated[i] = done
+            if dt is not None:
+                steps[i] += 1
+                if command_torque is not None:
+                    command_torque[i] = (history[action_delay, i] if history is not None else action[i]) * max_torque
+                if steps[i] == 0:
+                    reward[i] = 0.0
+                    terminated[i] = False
+                truncated[i] = steps[i] >= max_episode_steps
+                ended[i] = terminated[i] | truncated[i]
             reading = s
             if obs_noise_draws is not None or tilt_bias is not None or position_resolution > 0.0:
                 draws = (0.0, 0.0, 0.0, 0.0)
@@ -204,6 +261,7 @@ def _kernels(digest: str):
             if history is not None:
                 for j in range(obs.shape[1] - first_action):
                     obs[i, first_action + j] = history[j, i]
+        return diverged
 
     return standard_normals, step
 

@@ -260,6 +260,7 @@ class SegwayVectorEnv(VectorEnv):
         if self._threads is not None:
             self._threads.begin()
         numba = self.backend == "numba"
+        truncated = np.empty(self.num_envs, dtype=bool) if numba else None
         if not numba:
             with self._quiet():
                 self._advance(a)
@@ -272,23 +273,21 @@ class SegwayVectorEnv(VectorEnv):
                 self._restart(*restart)
         with self._quiet():
             # The numba backend advances the envs in the same compiled call, then restarts the ``restart`` ones.
-            obs, reward, terminated, info = self._observe(a, advance=numba, restart=restart)
+            # It also counts the steps and writes ``truncated`` and ``_prev_done``.
+            obs, reward, terminated, info = self._observe(a, advance=numba, restart=restart, truncated=truncated)
         if self._threads is not None:
             self._threads.end()
-        if numba:  # here, not in the kernel: its physics loop writes nothing but the states (kernels.step)
-            self._steps += 1
-            if index is not None:
-                self._steps[index] = 0
         if next_pushes is not None:
             ended, values = next_pushes
             for array, value in zip(self._push, values, strict=True):
                 array[ended] = value
-        truncated = self._steps >= self.max_episode_steps
-        if index is not None:
-            reward[index] = 0.0
-            terminated[index] = False
-            truncated[index] = False
-        self._prev_done = terminated | truncated
+        if not numba:
+            truncated = self._steps >= self.max_episode_steps
+            if index is not None:
+                reward[index] = 0.0
+                terminated[index] = False
+                truncated[index] = False
+            self._prev_done = terminated | truncated
         return obs, reward, terminated, truncated, info
 
     def _draw_normals(self, out: np.ndarray, columns: np.ndarray, where: np.ndarray | None = None) -> None:
@@ -299,10 +298,6 @@ class SegwayVectorEnv(VectorEnv):
             return
         rows = np.arange(len(out)) if where is None else np.flatnonzero(where)
         out[np.ix_(rows, columns)] = self.np_random.standard_normal((len(rows), len(columns)))
-
-    def _pass(self):
-        """A compiled pass of this step: timed for the thread choice, with this step's thread count."""
-        return self._threads.timed() if self._threads is not None else nullcontext()
 
     def _segway(self) -> tuple[physics.Model, np.ndarray | float]:
         """(physics.Model, max_torque) of every env for the numpy backend: arrays with machine randomisation."""
@@ -321,7 +316,7 @@ class SegwayVectorEnv(VectorEnv):
                 self._machine if task.machine.enabled else None,
                 self._history if task.history_length > 1 or task.observe_actions else None, actuator.action_delay,
                 self._torque_noise[:, 0] if actuator.torque_noise > 0 else None, actuator.torque_noise,
-                self._push if pushes else None, self._steps if pushes else None, self._force if pushes else None,
+                self._push if pushes else None, self._steps, self._force if pushes else None,
                 actuator.motor_time_constant if actuator.motor_time_constant > 0 else None)
 
     def _advance(self, a: np.ndarray) -> None:
@@ -352,13 +347,15 @@ class SegwayVectorEnv(VectorEnv):
             self._state[row] = values
 
     def _observe(self, a: np.ndarray, only: np.ndarray | None = None, new_episodes: np.ndarray | None = None,
-                 advance: bool = False, restart: tuple[np.ndarray, np.ndarray] | None = None):
+                 advance: bool = False, restart: tuple[np.ndarray, np.ndarray] | None = None,
+                 truncated: np.ndarray | None = None):
         """(obs, reward, terminated, info) of the current states under the clipped actions ``a``.
 
         With ``only`` (a partial reset), only those envs draw new sensor noise: the others keep their last
         draws, so their observation is the one they last returned. ``new_episodes`` (a reset's mask) puts
         those envs' machines into info. With ``advance`` (numba backend), one compiled call first advances
-        every env and then puts the ``restart`` ones (index, starts) at their new starts.
+        every env and then puts the ``restart`` ones (index, starts) at their new starts; it also counts the
+        steps and fills ``truncated`` and ``_prev_done`` (:func:`segway_gym.envs.kernels.step`).
         """
         task, n = self.task, self.num_envs
         sensor = task.sensor
@@ -372,16 +369,15 @@ class SegwayVectorEnv(VectorEnv):
         if self.backend == "numba":
             terms = np.empty((6, n))  # fresh each step: info holds views of its rows
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
-            with self._pass():
-                _kernels().step(*self._physics_arguments(a, advance), *(restart or (None, None)),
-                                self._weights_tuple, task.tilt_limit, task.track_limit, obs, terms, energy, reward,
-                                terminated, self._tilt_bias if sensor.tilt_bias > 0 else None,
-                                self._obs_noise if sensor.noisy else None, sensor.obs_noise,
-                                sensor.position_resolution, position_reference, velocity_reference,
-                                self._reference if task.commands.enabled else None)
-            if advance and not self._torque_in_kernel:
-                np.multiply(self._history[task.actuator.action_delay] if task.history_length > 1 else a,
-                            task.params.max_torque, out=self._torque)
+            with self._threads.timed():  # this step's thread count, and its time for the choice
+                diverged = _kernels().step(
+                    *self._physics_arguments(a, advance), *(restart or (None, None)), self._weights_tuple,
+                    task.tilt_limit, task.track_limit, obs, terms, energy, reward, terminated,
+                    self._tilt_bias if sensor.tilt_bias > 0 else None, self._obs_noise if sensor.noisy else None,
+                    sensor.obs_noise, sensor.position_resolution, position_reference, velocity_reference,
+                    self._reference if task.commands.enabled else None,
+                    self._torque if advance and not self._torque_in_kernel else None, self.max_episode_steps,
+                    truncated, self._prev_done if advance else None)
             cost = terms[5]
         else:
             state = tuple(self._state)
@@ -403,8 +399,8 @@ class SegwayVectorEnv(VectorEnv):
             if task.commands.enabled:
                 obs[:, 4] = self._reference
             obs[:, 4 + task.references:] = self._history[:task.observe_actions].T
-        # The energy is finite exactly when the state is (its sum, unless that overflows: divergence too).
-        if not self._warned_divergence and not np.isfinite(energy.sum()):
+            diverged = not np.isfinite(energy.sum())  # finite exactly when the states are (or it overflows)
+        if not self._warned_divergence and diverged:
             self._warned_divergence = True
             warn_diverged()
         info = dict(zip(COST_TERMS, terms[:5], strict=True))
