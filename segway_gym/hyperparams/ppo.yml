@@ -44,9 +44,10 @@ SegwayRobust-v0:
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh)"
 
 # The tracking tasks start from Segway-v0's configuration. Episodes of 5 s: long enough to reach a
-# target 2 m away, or a new speed, within one. On training seeds 3-5 (bench/bench_training.py --env
-# ID) the best models earn 0.99-1.04x LQR's return and fall in 0-5 episodes of 100; the speed agent
-# holds its commands less precisely than LQR (README "Ride").
+# target 2 m away, or a new speed, within one; training starts wider than the task's (the train.py
+# section below). On training seeds 3-5 (bench/bench_training.py --env ID) the best models earn
+# 0.99-1.02x LQR's return and fall in 0-1 episodes of 100; the speed agent holds its commands less
+# precisely than LQR (README "Ride").
 SegwayGoto-v0:
   <<: *segway
   n_timesteps: 1.0e+6
@@ -70,6 +71,18 @@ SegwayVelocity-v0:
   # times smaller (a scale keeps the zero, as the odd actor needs).
   policy_kwargs: "dict(log_std_init=-0.15, net_arch=[64, 64], activation_fn=nn.Tanh,
     features_extractor_class=ScaledObservation, features_extractor_kwargs=dict(scale=[100.0, 1.0, 1.0, 1.0, 1.0]))"
+
+# train.py's own settings (RL Zoo reads only env ids, so it ignores this section).
+train.py:
+  # Training starts twice as wide in tilt and tilt rate as the task's (±0.2 rad, ±0.2 rad/s): the
+  # evaluation's hardest starts, a lean of nearly 0.1 rad away from a target 2 m behind, are then
+  # inside what the agent trained on. The best model is still chosen on the task's own starts. On
+  # seeds 3-5 it took the speed agents from 100/95/99% success to 100/100/100%, and the target
+  # agents from 99/99/99% to 100/100/99% (README "Ride").
+  SegwayGoto-v0:
+    train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
+  SegwayVelocity-v0:
+    train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
 
 # tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a
 # hyperparameter, a key inside a mapping (policy_kwargs.log_std_init), or an argument of an
