@@ -89,6 +89,32 @@ def test_numba_and_numpy_backends_give_the_same_rollouts():
             np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
 
 
+@pytest.mark.parametrize("max_episode_steps", [1, 3])
+def test_the_backends_count_steps_alike_through_short_episodes_and_partial_resets(max_episode_steps):
+    """The numba kernel counts the steps, truncates and marks the autoresets itself; numpy does it in Python."""
+    n = 300
+    rng = np.random.default_rng(3)
+    envs = [SegwayVectorEnv(n, max_episode_steps=max_episode_steps, backend=b) for b in BACKENDS]
+    for env in envs:
+        env.reset(seed=2)
+    truncations = 0
+    for t in range(12):
+        action = rng.uniform(-1, 1, (n, 1))
+        (_, r1, te1, tr1, _), (_, r2, te2, tr2, _) = (env.step(action) for env in envs)
+        np.testing.assert_array_equal(tr1, tr2)
+        np.testing.assert_array_equal(te1, te2)
+        np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(envs[0]._steps, envs[1]._steps)
+        truncations += tr1.sum()
+        assert (envs[0]._steps <= max_episode_steps).all()
+        if t == 5:
+            mask = rng.random(n) < 0.3
+            for env in envs:
+                env.reset(options={"reset_mask": mask})
+            np.testing.assert_array_equal(envs[0]._steps, envs[1]._steps)
+    assert truncations > 0
+
+
 def test_backend_choice():
     assert SegwayVectorEnv(8).backend == "numpy"  # auto: too few envs to pay for numba's import
     assert SegwayVectorEnv(256).backend == "numba"
