@@ -25,15 +25,20 @@ Segway-v0: &sac_segway
   gradient_steps: 2   # two updates per env step: the budget is env steps, not compute
   ent_coef: auto
 
-# The tracking tasks: NOT TUNED YET, a starting point. Segway-v0's configuration with a longer
-# horizon (gamma 0.995: reaching a target 2 m away takes 3 s), 5 s episodes, and scales that fit
-# each task's observations (the last column is the command). On SegwayGoto-v0, training seed 3, its
-# 20-episode evaluations reached at best 0.93x LQR's return (cost 2.2x) within 55k steps (9 min
-# beside another run); the bar is 0.99x. 80k steps is what 15 minutes hold on these 2 cores.
+# The tracking tasks: Segway-v0's configuration with four envs and one update per four transitions
+# (SAC's update is what costs time, so 15 minutes on these 2 cores hold 500k steps rather than 80k),
+# a longer horizon (gamma 0.995: reaching a target 2 m away takes 3 s), 5 s episodes, and training
+# starts twice as wide in tilt as the task's (the train.py section). Checked on training seeds 3-5
+# with bench/bench_training.py (README "Ride").
 SegwayGoto-v0:
   <<: *sac_segway
-  n_timesteps: 8.0e+4
-  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_kwargs=dict(scale=[1.0, 0.05, 0.5, 0.3, 1.0]))"
+  n_timesteps: 5.0e+5
+  n_envs: 4
+  gradient_steps: 1
+  # Error coordinates, as PPO's goto config: every target is the origin, where the odd actor's torque
+  # is exactly zero (segway_gym.rl.symmetric.ErrorObservation).
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_class=ErrorObservation,
+    features_extractor_kwargs=dict(command='position', scale=[1.0, 0.05, 0.5, 0.3]))"
   env_wrapper:
     - segway_gym.envs.wrappers.ShapedReward: {velocity_weight: 0.28}
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
@@ -41,7 +46,9 @@ SegwayGoto-v0:
 
 SegwayVelocity-v0:
   <<: *sac_segway
-  n_timesteps: 8.0e+4
+  n_timesteps: 3.0e+5
+  n_envs: 4
+  gradient_steps: 1
   # The position does not count and grows to 15 m on an open path: a hundred times smaller.
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_kwargs=dict(scale=[100.0, 0.05, 0.5, 0.3, 0.5]))"
   env_wrapper:
@@ -54,9 +61,11 @@ train.py:
   Segway-v0:
     eval_freq: 2000   # SAC peaks and then drifts within 30k steps: evaluate often, keep the best
   SegwayGoto-v0:
-    eval_freq: 5000
+    eval_freq: 10000
+    train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}  # as PPO's (ppo.yml explains why)
   SegwayVelocity-v0:
-    eval_freq: 5000
+    eval_freq: 10000
+    train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
 
 # tune.py's search space (see ppo.yml for the format), centred on the configuration above.
 search:
