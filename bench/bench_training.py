@@ -3,6 +3,8 @@
     python bench/bench_training.py [--algos ppo sac] [--seeds 3 4 5] [--workers 2] [--out bench_results/training]
     python bench/bench_training.py --algos ppo --hyperparams tune/ppo/best.yml --out bench_results/ppo-tuned
     python bench/bench_training.py --env SegwayGoto-v0 --workers 2 --out bench_results/goto
+    python bench/bench_training.py --algos ppo --hyperparams segway_gym/hyperparams/roa/ppo.yml --workers 2 \
+        --out bench_results/roa
 
 Each algorithm's seeds run as a seed sweep of tune.py (one trial per seed, in
 OUT/ALGO/), so --workers K trains K seeds at once, and several machines can share
@@ -15,6 +17,13 @@ cost per step <= 1.5 x LQR), and the final ratios of best_model.zip to LQR on
 100 fixed-seed episodes (evaluate.py). Writes training.md (the table) and
 learning_curves.png (return and cost/LQR against steps, with the band over seeds
 and LQR's line).
+
+A configuration with ``eval_roa: true`` (hyperparams/roa/ppo.yml) measures the
+region-of-attraction map at every evaluation: the table then adds the steps and
+wall time until the map goal is first met (every nominal start balanced at <=
+1.5 x LQR's cost, more of the map than LQR, >= 95% of the physical limit) and the
+best model's map on the full evaluation, and the plot a third panel, the map's
+share with LQR's and the limit's lines.
 """
 
 from __future__ import annotations
@@ -41,6 +50,13 @@ def meets_bar(row: dict) -> bool:
             and float(row["cost_ratio_to_lqr"]) <= 1.5)
 
 
+def meets_roa_goal(row: dict) -> bool:
+    """Issue 10's goal for a run with ``eval_roa``: more of the map than LQR and >= 95% of the physical limit,
+    with every nominal start balanced at <= 1.5x LQR's cost."""
+    return (float(row["success_rate"]) == 1.0 and float(row["cost_ratio_to_lqr"]) <= 1.5
+            and float(row["roa_ratio_to_lqr"]) > 1.0 and float(row.get("roa_fraction_of_limit") or 0.0) >= 0.95)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
@@ -58,7 +74,7 @@ def main() -> None:
     from segway_gym.rl.tuning import Study, sweep_runs
 
     args.out.mkdir(parents=True, exist_ok=True)
-    rows, curves, lqr_returns = [], {}, []
+    rows, curves, lqr_returns, limit_fraction = [], {}, [], None
     for algo in args.algos:
         sweep = Study(algo=algo, env_id=args.env, name=f"bench-{algo}", out=args.out / algo,
                       trials=len(args.seeds), seeds=args.seeds, hyperparams_path=args.hyperparams,
@@ -81,16 +97,22 @@ def main() -> None:
             steps = np.array([float(r["timesteps"]) for r in history])
             returns = np.array([float(r["mean_return"]) for r in history])
             cost_ratios = np.array([float(r["cost_ratio_to_lqr"]) for r in history])
-            curves.setdefault(algo, []).append((steps, returns, cost_ratios))
+            # A run with eval_roa measures the map at every evaluation; its share of the physical limit is the curve.
+            with_roa = "roa_fraction_of_limit" in history[0]
+            maps = np.array([float(r["roa_fraction_of_limit"]) for r in history]) if with_roa else None
+            curves.setdefault(algo, []).append((steps, returns, cost_ratios, maps))
             # LQR's return on the same 20 evaluation starts, recovered from the logged ratio.
             lqr_returns.append(float(history[0]["mean_return"]) / float(history[0]["return_ratio_to_lqr"]))
             first = next((r for r in history if meets_bar(r)), None)
-            if not reuse:
+            first_roa = next((r for r in history if meets_roa_goal(r)), None) if with_roa else None
+            if not reuse:  # the plots, and with them the map, only where the run measured it
                 subprocess.run([sys.executable, str(ROOT / "evaluate.py"), str(run_dir / "best_model.zip"), "lqr",
-                                "--episodes", "100", "--seed", "0", "--out", str(run_dir / "eval"), "--no-plots"],
-                               check=True)
+                                "--episodes", "100", "--seed", "0", "--out", str(run_dir / "eval"),
+                                *([] if with_roa else ["--no-plots"])], check=True)
             results = json.loads((run_dir / "eval" / "results.json").read_text())
             best = results["policies"]["best_model"]
+            if with_roa:
+                limit_fraction = results["roa"]["limit_fraction"]
             rows.append({
                 "algo": algo, "seed": seed, "run_dir": str(run_dir),
                 "steps_to_bar": int(first["timesteps"]) if first else None,
@@ -98,15 +120,31 @@ def main() -> None:
                 "steps": int(history[-1]["timesteps"]), "wall_s": float(history[-1]["wall_time_s"]),
                 "success_rate": best["success_rate"], "return_ratio": best["return_ratio_to_lqr"],
                 "cost_ratio": best["cost_ratio_to_lqr"],
+                **({"steps_to_roa_goal": int(first_roa["timesteps"]) if first_roa else None,
+                    "wall_s_to_roa_goal": float(first_roa["wall_time_s"]) if first_roa else None,
+                    "roa_fraction": best["roa_fraction"], "roa_fraction_of_limit": best["roa_fraction_of_limit"],
+                    "lqr_roa_fraction": results["policies"]["lqr"]["roa_fraction"]} if with_roa else {}),
             })
+    with_roa = any("roa_fraction" in r for r in rows)
+    roa_heads = (" steps, wall s to map goal | map covered | of the limit |", "---|---|---|") if with_roa else ("", "")
     lines = ["| algo | seed | steps to bar | wall s to bar | steps, wall s in all | success (100 ep) "
-             "| return / LQR | cost / LQR |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| return / LQR | cost / LQR |" + roa_heads[0],
+             "|---|---|---|---|---|---|---|---|" + roa_heads[1]]
     for r in rows:
         reached = (f"{r['steps_to_bar']:,}", f"{r['wall_s_to_bar']:.0f}") if r["steps_to_bar"] else ("not reached",) * 2
-        lines.append(f"| {r['algo']} | {r['seed']} | {reached[0]} | {reached[1]} | {r['steps']:,}, {r['wall_s']:.0f} "
-                     f"| {r['success_rate']:.0%} | "
-                     f"{r['return_ratio']:.4f} | {r['cost_ratio']:.2f} |")
+        line = (f"| {r['algo']} | {r['seed']} | {reached[0]} | {reached[1]} | {r['steps']:,}, {r['wall_s']:.0f} "
+                f"| {r['success_rate']:.0%} | {r['return_ratio']:.4f} | {r['cost_ratio']:.2f} |")
+        if "roa_fraction" in r:
+            goal = (f"{r['steps_to_roa_goal']:,}, {r['wall_s_to_roa_goal']:.0f}" if r["steps_to_roa_goal"]
+                    else "not reached")
+            line += f" {goal} | {r['roa_fraction']:.1%} | {r['roa_fraction_of_limit']:.1%} |"
+        lines.append(line)
+    if with_roa:
+        lines.append(f"\nLQR covers {rows[0]['lqr_roa_fraction']:.1%} of the map; the physical limit "
+                     f"{limit_fraction:.1%}. Map goal: 100% success and cost <= 1.5x LQR on the nominal starts, "
+                     f"more of the map than LQR and >= 95% of the limit; the steps to it are those of the first "
+                     f"evaluation that meets it (20 nominal starts, every other point of the map), the map and "
+                     f"its share of the limit are the best model's on the whole map.")
     table = "\n".join(lines)
     (args.out / "training.md").write_text(table + "\n")
     (args.out / "training.json").write_text(json.dumps(rows, indent=2) + "\n")
@@ -114,30 +152,48 @@ def main() -> None:
 
     # Top: return, the task's own score. Bottom: cost per step over LQR's, log scale, where the
     # last percent of return (and the bar) can be seen.
-    fig, axes = plt.subplots(2, len(curves), figsize=(6 * len(curves), 7.5), squeeze=False, sharex="col")
+    lqr_share = None
+    if any(run[3] is not None for runs in curves.values() for run in runs):
+        # LQR's share of the limit on the same measurement as the runs' (the map's sub-grid).
+        from segway_gym.control.baselines import baseline
+        from segway_gym.envs.registration import env_kwargs
+        from segway_gym.rl.experiment import RegionOfAttraction
+
+        task, lqr = env_kwargs(args.env), baseline("lqr", env_kwargs(args.env))
+        lqr_share = RegionOfAttraction(task, lqr).measure(lqr)["roa_fraction_of_limit"]
+    panels = 3 if lqr_share is not None else 2
+    fig, axes = plt.subplots(panels, len(curves), figsize=(6 * len(curves), 3.75 * panels), squeeze=False,
+                             sharex="col")
     for column, (algo, runs) in enumerate(curves.items()):
         # Only where every seed has evaluations: no extrapolation before the first or after the last.
         grid = np.linspace(max(run[0][0] for run in runs), min(run[0][-1] for run in runs), 100)
-        for row, (index, label) in enumerate(((1, "evaluation return (20 fixed-seed episodes)"),
-                                              (2, "cost per step / LQR's (same episodes)"))):
+        panel_specs = [(1, "evaluation return (20 fixed-seed episodes)"), (2, "cost per step / LQR's (same episodes)")]
+        if panels == 3:
+            panel_specs.append((3, "share of the physical limit's map\n(every other point, as in training)"))
+        for row, (index, label) in enumerate(panel_specs):
             ax = axes[row][column]
             values = np.array([np.interp(grid, run[0], run[index]) for run in runs])
             ax.fill_between(grid, values.min(axis=0), values.max(axis=0), alpha=0.25,
                             label=f"min–max over {len(runs)} seeds")
             ax.plot(grid, np.median(values, axis=0) if row else values.mean(axis=0),
                     label=f"{algo.upper()} {'median' if row else 'mean'}")
-            if row:
+            if row == 2:
+                ax.axhline(lqr_share, color="black", linestyle="--", label="LQR")
+                ax.axhline(0.95, color="tab:red", linestyle=":", label="goal: 95% of the limit")
+                ax.set_ylim(0.5, 1.0)
+            elif row:
                 ax.set_yscale("log")
                 ax.axhline(1.5, color="tab:red", linestyle=":", label="bar: 1.5 × LQR")
                 ax.axhline(1.0, color="black", linestyle="--", label="LQR")
-                ax.set_xlabel("env steps")
             else:
                 ax.axhline(float(np.mean(lqr_returns)), color="black", linestyle="--", label="LQR (same starts)")
-                named = f" ({args.hyperparams.name})" if args.hyperparams else ""
+                named = f" ({args.hyperparams.parent.name}/{args.hyperparams.name})" if args.hyperparams else ""
                 ax.set_title(f"{algo.upper()} on {args.env}{named}")
             ax.set_ylabel(label)
-            ax.grid(alpha=0.3, which="both" if row else "major")
-            ax.legend(loc="upper right" if row else "lower right")
+            if row == panels - 1:
+                ax.set_xlabel("env steps")
+            ax.grid(alpha=0.3, which="both" if row == 1 else "major")
+            ax.legend(loc=("lower right", "upper right", "lower left")[row])
     fig.tight_layout()
     fig.savefig(args.out / "learning_curves.png", dpi=110)
     print(f"wrote {args.out / 'training.md'} and {args.out / 'learning_curves.png'}")

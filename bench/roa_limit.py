@@ -16,13 +16,11 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from segway_gym.control import reachability
+from segway_gym.control.evaluation import ROA_GRID, ROA_MAX_RATE, roa_axes
 from segway_gym.envs.task import SegwayTask
-
-ROA_GRID, ROA_MAX_RATE = 41, 2.5  # evaluate.py's defaults (--roa-grid, --roa-max-rate)
 
 
 def main() -> None:
@@ -33,8 +31,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=reachability.LIMIT_FILE)
     args = parser.parse_args()
     task = SegwayTask()
-    tilts = np.linspace(-task.tilt_limit, task.tilt_limit, args.grid)
-    rates = np.linspace(-args.max_rate, args.max_rate, args.grid)
+    tilts, rates = roa_axes(task, args.grid, args.max_rate)
     began = time.perf_counter()
     planner = reachability.RecoveryPlanner(task, horizon=args.horizon)
     with tqdm(desc="planning", unit="start") as bar:

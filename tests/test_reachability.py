@@ -11,8 +11,7 @@ from segway_gym.envs.segway import SegwayEnv
 from segway_gym.envs.task import SegwayTask
 
 TASK = SegwayTask()
-TILTS = np.linspace(-TASK.tilt_limit, TASK.tilt_limit, 41)  # evaluate.py's default map
-RATES = np.linspace(-2.5, 2.5, 41)
+TILTS, RATES = evaluation.roa_axes(TASK)  # evaluate.py's default map
 
 
 @pytest.fixture(scope="module")

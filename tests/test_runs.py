@@ -141,7 +141,9 @@ def test_sac_resume_keeps_its_replay_buffer(tmp_path):
     steps, newest = runs.checkpoints(out)[0]
     assert runs.replay_buffer_path(newest).is_file()
     model, venv = experiment.build(folder.read_config(), folder, folder.next_segment(), newest)
-    assert model.num_timesteps == steps and model.replay_buffer.size() >= steps - 1
+    # The buffer holds one row per vector step, a transition for each of the n_envs envs.
+    n_envs = model.n_envs
+    assert model.num_timesteps == steps and model.replay_buffer.size() * n_envs >= steps - n_envs
     venv.close()
 
 

@@ -1,5 +1,6 @@
 """train.py with short budgets: the run folder, evaluate.py reading it, resume, signals, errors."""
 
+import csv
 import signal
 import subprocess
 import sys
@@ -142,6 +143,7 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
      (["--algo", "ppo", "--set", "normalize:true"], "needs raw observations"),
      (["--algo", "sac", "--set", "policy:MirrorSACPolicy", "policy_kwargs:{activation_fn: relu}"], "must be odd"),
      (["--algo", "ppo", "--set", "train_env_kwargs:[1]"], "train_env_kwargs must be a mapping"),
+     (["--algo", "ppo", "--set", "eval_roa:3"], "eval_roa must be true or false"),
      (["--algo", "ppo", "--set", "train_env_kwargs:{tilt_weight: -1}"], "tilt_weight must be a finite number in [0,"),
      (["--algo", "ppo", "--env-kwargs", "no_such_argument:1"], "unexpected keyword argument")],
 )
@@ -237,3 +239,72 @@ def test_features_extractor_is_named_in_the_hyperparameters():
     assert kwargs["policy_kwargs"]["features_extractor_class"] is ScaledObservation
     with pytest.raises(ConfigError, match="features_extractor_class 'Nope'"):
         algorithm_kwargs({"policy_kwargs": {"features_extractor_class": "Nope"}}, "sac")
+
+
+def test_eval_roa_records_the_map_and_picks_the_best_model_on_it(tmp_path):
+    out = tmp_path / "roa"
+    result = run("train.py", "--algo", "ppo", "--timesteps", "2048", "--n-envs", "4", "--out", str(out),
+                 "--set", "n_steps:256", "batch_size:256", "eval_roa:true", *FAST)
+    assert result.returncode == 0, result.stderr
+    with open(out / "evaluations.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) >= 2
+    for row in rows:
+        covered = float(row["roa_fraction"])
+        assert 0.0 <= covered <= 1.0
+        # The ratio is to LQR's share of the same sub-grid, every other point of the map: 80.5% of it (81.7%
+        # of the whole map, README "Evaluate").
+        assert covered / float(row["roa_ratio_to_lqr"]) == pytest.approx(355 / 441)
+        assert 0.0 <= float(row["roa_fraction_of_limit"]) <= 1.0  # the packaged limit holds for Segway-v0's map
+    best = yaml.safe_load((out / "best.yml").read_text())
+    chosen = max(rows, key=lambda r: (float(r["success_rate"]), float(r["roa_fraction"]), float(r["mean_return"])))
+    assert best["timesteps"] == int(float(chosen["timesteps"]))
+    assert best["roa_fraction"] == pytest.approx(float(chosen["roa_fraction"]))
+
+
+def test_the_score_ranks_the_map_above_the_return_only_where_it_was_measured():
+    from segway_gym.rl.experiment import score
+
+    wide = {"success_rate": 1.0, "roa_fraction": 0.85, "mean_return": 990.0}
+    narrow = {"success_rate": 1.0, "roa_fraction": 0.80, "mean_return": 999.0}
+    fallen = {"success_rate": 0.95, "roa_fraction": 0.90, "mean_return": 999.0}
+    assert score(wide) > score(narrow) > score(fallen)
+    assert score({"success_rate": 1.0, "mean_return": 999.0}) > score({"success_rate": 1.0, "mean_return": 990.0})
+
+
+def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_wide():
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION
+
+    packaged = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    roa = yaml.safe_load((HYPERPARAMS_DIR / "roa" / "ppo.yml").read_text())
+    differ = {key for key in packaged["Segway-v0"].keys() | roa["Segway-v0"].keys()
+              if packaged["Segway-v0"].get(key) != roa["Segway-v0"].get(key)}
+    assert differ == {"n_timesteps", "env_wrapper"}
+    shaped, shorter = roa["Segway-v0"]["env_wrapper"]
+    packaged_shaped, packaged_shorter = packaged["Segway-v0"]["env_wrapper"]
+    assert shorter == packaged_shorter
+    name = "segway_gym.envs.wrappers.ShapedReward"
+    assert shaped[name] == {**packaged_shaped[name], "alive_bonus": 2.0, "max_cost": 2.0}
+    assert roa[SCRIPT_SECTION]["Segway-v0"] == {"train_env_kwargs": {"reset_noise": [0.1, 0.5, 0.1, 2.5]},
+                                                "eval_roa": True, "eval_freq": 5000}
+
+
+def test_training_keeps_its_torch_threads_after_an_evaluation_starts_numbas_thread_pool(tmp_path):
+    # numba's OpenMP layer sets OpenMP's thread count to every core when it starts (here: the map's batch,
+    # the first large enough for the numba backend), and torch shares it. A fresh process, so that the
+    # pool starts inside the run.
+    script = f"""
+import torch
+from segway_gym.rl import experiment
+config = experiment.new_config("ppo", None, [], 0, "batched", "cpu", 1, None,
+                               ["n_steps:64", "batch_size:64", "eval_roa:true"], timesteps=256, n_envs=2,
+                               eval_freq=128, eval_episodes=2)
+seen = []
+experiment.run(config, {str(tmp_path / "run")!r}, progress_bar=False, say=lambda line: None,
+               on_evaluation=lambda row: seen.append(torch.get_num_threads()) or True)
+print(seen)
+"""
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, env=ENV,
+                            timeout=240)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[1, 1]"

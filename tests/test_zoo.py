@@ -26,6 +26,13 @@ from segway_gym.rl.models import ALGORITHMS, algorithm_class
 
 ROOT = Path(__file__).resolve().parent.parent
 FILES = sorted(HYPERPARAMS_DIR.glob("*.yml"))
+"""One file per algorithm, named as RL Zoo names them."""
+ALL_FILES = sorted(HYPERPARAMS_DIR.rglob("*.yml"))
+"""Those and the variants for one purpose, a folder each (roa/ppo.yml: a larger region of attraction)."""
+
+
+def file_id(path: Path) -> str:
+    return str(path.relative_to(HYPERPARAMS_DIR).with_suffix(""))
 # What RL Zoo's ExperimentManager takes out of an env's entry before the rest goes to the algorithm.
 ZOO_KEYS = {"n_timesteps", "n_envs", "policy", "normalize", "env_wrapper", "env_kwargs", "noise_type", "noise_std",
             "frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs"}
@@ -35,7 +42,7 @@ def test_every_algorithm_has_a_packaged_file():
     assert {path.stem for path in FILES} == set(ALGORITHMS)
 
 
-@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", ALL_FILES, ids=file_id)
 def test_packaged_files_hold_only_what_rl_zoo_passes_on(path):
     """RL Zoo hands every key it does not know to the algorithm: each must be a constructor argument."""
     data = yaml.safe_load(path.read_text())
@@ -49,10 +56,10 @@ def test_packaged_files_hold_only_what_rl_zoo_passes_on(path):
             assert isinstance(hyperparams.get(key, {}), (str, dict, bool)), key
 
 
-@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", ALL_FILES, ids=file_id)
 def test_train_py_reads_policy_kwargs_as_rl_zoo_evaluates_them(path):
     raw = yaml.safe_load(path.read_text())["Segway-v0"]
-    hp = complete(load_hyperparams(path.stem, "Segway-v0"), path.stem)
+    hp = complete(load_hyperparams(path.stem, "Segway-v0", path), path.stem)
     ours = algorithm_kwargs(hp, path.stem).get("policy_kwargs", {})
     if isinstance(raw.get("policy_kwargs"), str):  # our own file: evaluating it is what RL Zoo does
         zoo = eval(raw["policy_kwargs"], {"nn": torch.nn, "th": torch, "dict": dict})  # noqa: S307

@@ -46,6 +46,8 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from segway_gym.control.evaluation import ROA_GRID, ROA_MAX_RATE
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="+", metavar="POLICY")
     parser.add_argument("--episodes", type=int, default=100, help="paired episodes per policy (default 100)")
@@ -56,8 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="env keyword arguments on top of the env id's, e.g. tilt_weight:5 dt:0.02")
     parser.add_argument("--suite", choices=("robust",), help="run the robustness grid instead (see above)")
     parser.add_argument("--algo", help="algorithm of the .zip models when no config.yml says it")
-    parser.add_argument("--roa-grid", type=int, default=41, help="grid points per axis of the region of attraction")
-    parser.add_argument("--roa-max-rate", type=float, default=2.5, help="rad/s: the grid spans ±this tilt rate")
+    parser.add_argument("--roa-grid", type=int, default=ROA_GRID,
+                        help="grid points per axis of the region of attraction")
+    parser.add_argument("--roa-max-rate", type=float, default=ROA_MAX_RATE,
+                        help="rad/s: the grid spans ±this tilt rate")
     parser.add_argument("--no-plots", action="store_true", help="write tables only")
     parser.add_argument("--video", action="store_true", help="write a GIF of episode 0 for each policy to --out")
     return parser
@@ -311,8 +315,7 @@ def regions_of_attraction(resolved, env_kwargs, args, results: dict) -> dict:
     from segway_gym.envs.task import SegwayTask
 
     task = SegwayTask.from_kwargs(**env_kwargs)
-    tilts = np.linspace(-task.tilt_limit, task.tilt_limit, args.roa_grid)
-    rates = np.linspace(-args.roa_max_rate, args.roa_max_rate, args.roa_grid)
+    tilts, rates = evaluation.roa_axes(task, args.roa_grid, args.roa_max_rate)
     maps = {name: evaluation.region_of_attraction(policy, env_kwargs, tilts, rates, seed=args.seed)
             for name, policy in resolved.items()}
     linear = reachability.linear_bound(task, tilts, rates)

@@ -35,6 +35,11 @@ next command)."""
 
 TRACKING_METRICS = ("rms_tracking_error", "reached", "reach_time", "overshoot", "final_error")
 
+ROA_GRID = 41
+"""Points per axis of the region-of-attraction map (evaluate.py's ``--roa-grid``)."""
+ROA_MAX_RATE = 2.5
+"""rad/s: the map spans ±this tilt rate (``--roa-max-rate``), and ±the task's tilt limit in tilt."""
+
 
 @dataclass
 class Rollouts:
@@ -216,6 +221,11 @@ def score_against_lqr(policy: Policy, env_kwargs: dict, episodes: int, seed: int
     starts = start_states(env_kwargs, episodes, seed)
     lqr = summarize(rollout(baseline("lqr", env_kwargs), env_kwargs, starts, seed=seed))
     return add_lqr_ratios(summarize(rollout(policy, env_kwargs, starts, seed=seed)), lqr)
+
+
+def roa_axes(task: SegwayTask, grid: int = ROA_GRID, max_rate: float = ROA_MAX_RATE) -> tuple[np.ndarray, np.ndarray]:
+    """The map's tilts (across the tilt limit) and tilt rates (across ±``max_rate``), ``grid`` points each."""
+    return (np.linspace(-task.tilt_limit, task.tilt_limit, grid), np.linspace(-max_rate, max_rate, grid))
 
 
 def region_of_attraction(policy: Policy, env_kwargs: dict, tilts: np.ndarray, tilt_rates: np.ndarray,

@@ -51,8 +51,11 @@ SegwayRobust-v0:
 SegwayGoto-v0:
   <<: *segway
   n_timesteps: 1.0e+6
+  # Three times the alive bonus and the cost cap in training: a target 2 m away already costs the
+  # default cap, so a hard lean on the way there cost nothing more, and every seed-5 agent leaned back
+  # too hard from one start and fell (README "Ride"). Scoring keeps the task's own reward.
   env_wrapper:
-    - segway_gym.envs.wrappers.ShapedReward: {velocity_weight: 0.28}
+    - segway_gym.envs.wrappers.ShapedReward: {velocity_weight: 0.28, alive_bonus: 3.0, max_cost: 3.0}
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
   # The actor sees the distance to the target, not the two positions (segway_gym.rl.symmetric.
   # ErrorObservation): every target is then the origin, where the odd actor's torque is exactly zero,

@@ -326,7 +326,9 @@ class RunFolder:
                                                   "score": [float(v) for v in score(row)],
                                                   "success_rate": float(row["success_rate"]),
                                                   "mean_return": float(row["mean_return"]),
-                                                  "cost_ratio_to_lqr": float(row["cost_ratio_to_lqr"])})
+                                                  "cost_ratio_to_lqr": float(row["cost_ratio_to_lqr"]),
+                                                  **({"roa_fraction": float(row["roa_fraction"])}
+                                                     if "roa_fraction" in row else {})})
 
     # Checkpoints.
     def save_checkpoint(self, model, vecnormalize, kind: str, keep_buffer: bool) -> Path:
@@ -352,9 +354,61 @@ def _append_row(path: Path, row: dict) -> None:
         os.fsync(handle.fileno())
 
 
-def score(row: dict) -> tuple[float, float]:
-    """What makes one evaluation better than another: success first, then return."""
+def score(row: dict) -> tuple[float, ...]:
+    """What makes one evaluation better than another: success first, then return; with ``eval_roa``, success,
+    then the region of attraction, then return."""
+    if "roa_fraction" in row:
+        return float(row["success_rate"]), float(row["roa_fraction"]), float(row["mean_return"])
     return float(row["success_rate"]), float(row["mean_return"])
+
+
+def keep_torch_threads(config: dict) -> None:
+    """Set torch's thread count to the run's (``threads``, 1 by default), again after every evaluation.
+
+    numba's OpenMP threading layer sets OpenMP's thread count to every core when it starts, which it does
+    the first time a batch is large enough for the numba backend (the region-of-attraction map, say),
+    and torch's CPU build shares that count: from then on the training would run on two threads, which
+    beside a busy core made PPO's updates ten times slower (measured: a 128 x 64 tanh took 0.4-11 ms
+    instead of 4 µs).
+    """
+    import torch
+
+    torch.set_num_threads(config.get("threads", 1))
+
+
+class RegionOfAttraction:
+    """The ``eval_roa`` measurement: the share of evaluate.py's map (segway_gym.control.evaluation.roa_axes)
+    that a policy balances to the time limit, beside LQR's and, where it is known, the physical limit's.
+
+    It uses every ``stride``-th point of the map along each axis (441 of the 1681 starts for stride 2): a
+    map is 1000 batched steps of the policy, which would otherwise cost more than the training between
+    evaluations. The sub-grid's points are the map's own, so the packaged limit holds on it; evaluate.py
+    measures the whole map.
+    """
+
+    def __init__(self, env_kwargs: dict, reference: Callable, stride: int = 2):
+        from segway_gym.control import reachability
+        from segway_gym.envs.task import SegwayTask
+
+        self.env_kwargs = env_kwargs
+        task = SegwayTask.from_kwargs(**env_kwargs)
+        tilts, rates = evaluation.roa_axes(task)
+        limit = reachability.packaged_limit(task, tilts, rates)
+        self.limit = None if limit is None else limit.recoverable[::stride, ::stride]
+        self.tilts, self.rates = tilts[::stride], rates[::stride]
+        self.lqr = float(self.covered(reference).mean())
+
+    def covered(self, policy: Callable):
+        return evaluation.region_of_attraction(policy, self.env_kwargs, self.tilts, self.rates)
+
+    def measure(self, policy: Callable) -> dict[str, float]:
+        from segway_gym.control import reachability
+
+        covered = self.covered(policy)
+        metrics = {"roa_fraction": float(covered.mean()), "roa_ratio_to_lqr": float(covered.mean()) / self.lqr}
+        if self.limit is not None:
+            metrics["roa_fraction_of_limit"] = reachability.fraction_of_limit(covered, self.limit)
+        return metrics
 
 
 # Building ------------------------------------------------------------------------------------------------
@@ -454,6 +508,8 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             self.starts = evaluation.start_states(env_kwargs, hp["eval_episodes"], EVAL_SEED_OFFSET + config["seed"])
             reference = baseline("lqr", env_kwargs)
             self.lqr = evaluation.summarize(evaluation.rollout(reference, env_kwargs, self.starts))
+            self.roa = RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
+            keep_torch_threads(config)
             record = folder.best_record()
             self.best = tuple(record["score"]) if record else None
             self.last_eval = self.last_checkpoint = 0
@@ -504,6 +560,8 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             policy = SB3Policy(self.model, normalizer)
             metrics = evaluation.add_lqr_ratios(
                 evaluation.summarize(evaluation.rollout(policy, env_kwargs, self.starts)), self.lqr)
+            if self.roa is not None:
+                metrics.update(self.roa.measure(policy))
             row = {"timesteps": self.num_timesteps, "wall_time_s": round(time.time() - self.started, 2), **metrics}
             self.history.append(row)
             folder.append_evaluation(row)
@@ -512,6 +570,7 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             if self.best is None or score(row) > self.best:
                 self.best = score(row)
                 folder.save_best(self.model, normalizer, row)
+            keep_torch_threads(config)
             return row
 
         def checkpoint(self, kind: str = runs.ROLLING) -> Path:
@@ -551,8 +610,6 @@ def run(config: dict | None, out: Path | None, resume: Path | None = None, times
     Raises ConfigError for what the user can fix; any other error is a crash, after which ``--resume``
     continues from the newest checkpoint.
     """
-    import torch
-
     if resume is not None:
         folder = RunFolder(resume)
         if not folder.path.is_dir():
@@ -565,7 +622,7 @@ def run(config: dict | None, out: Path | None, resume: Path | None = None, times
             config = folder.read_config()
             if timesteps is not None:
                 config["hyperparams"]["n_timesteps"] = timesteps
-        torch.set_num_threads(config.get("threads", 1))
+        keep_torch_threads(config)
         segment = folder.next_segment()
         if resume is not None:
             model, venv, done = resume_point(folder, config, segment, say)

@@ -40,10 +40,10 @@ from segway_gym.rl.models import ALGORITHMS, algorithm_class
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
-               "train_env_kwargs", "env_wrapper", "env_kwargs", "noise_type", "noise_std")
+               "eval_roa", "train_env_kwargs", "env_wrapper", "env_kwargs", "noise_type", "noise_std")
 SCRIPT_SECTION = "train.py"
 """The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
-TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "train_env_kwargs")
+TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "eval_roa", "train_env_kwargs")
 """The keys of :data:`SCRIPT_KEYS` that RL Zoo does not know: a file RL Zoo reads keeps them in its train.py
 section."""
 SEARCH_SECTION = "search"
@@ -184,6 +184,8 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     for key in SCHEDULES:
         if key in hp:
             schedule(key, hp[key])
+    if not isinstance(hp.get("eval_roa", False), bool):
+        raise ConfigError(f"eval_roa must be true or false, got {hp['eval_roa']!r}")
     for key in ("policy_kwargs", "train_env_kwargs", "env_kwargs"):
         if hp.get(key) is not None and not isinstance(hp[key], dict):
             raise ConfigError(f"{key} must be a mapping of arguments, got {hp[key]!r}")
