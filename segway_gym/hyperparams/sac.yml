@@ -2,8 +2,12 @@
 # An RL Baselines3 Zoo config: `python -m rl_zoo3.train --algo sac --env Segway-v0
 # --gym-packages segway_gym -conf segway_gym/hyperparams/sac.yml` and train.py read it alike.
 Segway-v0: &sac_segway
-  n_timesteps: 3.0e+4
-  n_envs: 1
+  # Four envs and one update per four transitions: SAC's updates, not the env, take its time, so the
+  # same wall time holds four times the env steps. With one env and two updates per step (30k steps),
+  # training seed 123's best model cost 1.86x LQR on the start seed 999, against the 1.5x bar; with
+  # these settings 1.21x (README "Training").
+  n_timesteps: 1.2e+5
+  n_envs: 4
   # An odd actor (segway_gym.rl.symmetric): zero torque at the upright at rest. It needs an
   # odd activation and observations whose zero is the upright, so a fixed scale (m, rad,
   # m/s, rad/s: typical while balancing), not VecNormalize.
@@ -22,19 +26,16 @@ Segway-v0: &sac_segway
   gamma: 0.99
   tau: 0.01
   train_freq: 1
-  gradient_steps: 2   # two updates per env step: the budget is env steps, not compute
+  gradient_steps: 1
   ent_coef: auto
 
-# The tracking tasks: Segway-v0's configuration with four envs and one update per four transitions
-# (SAC's update is what costs time, so 15 minutes on these 2 cores hold 500k steps rather than 80k),
+# The tracking tasks: Segway-v0's configuration (15 minutes on these 2 cores hold 500k steps of it),
 # a longer horizon (gamma 0.995: reaching a target 2 m away takes 3 s), 5 s episodes, and training
 # starts twice as wide in tilt as the task's (the train.py section). Checked on training seeds 3-5
 # with bench/bench_training.py (README "Ride").
 SegwayGoto-v0:
   <<: *sac_segway
   n_timesteps: 5.0e+5
-  n_envs: 4
-  gradient_steps: 1
   # Error coordinates, as PPO's goto config: every target is the origin, where the odd actor's torque
   # is exactly zero (segway_gym.rl.symmetric.ErrorObservation).
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_class=ErrorObservation,
@@ -47,8 +48,6 @@ SegwayGoto-v0:
 SegwayVelocity-v0:
   <<: *sac_segway
   n_timesteps: 3.0e+5
-  n_envs: 4
-  gradient_steps: 1
   # The position does not count and grows to 15 m on an open path: a hundred times smaller.
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, features_extractor_kwargs=dict(scale=[100.0, 0.05, 0.5, 0.3, 0.5]))"
   env_wrapper:
