@@ -23,7 +23,7 @@ region-of-attraction map at every evaluation: the table then adds the steps and
 wall time until the map goal is first met (every nominal start balanced at <=
 1.5 x LQR's cost, more of the map than LQR, >= 95% of the physical limit) and the
 best model's map on the full evaluation, and the plot a third panel, the map's
-share with LQR's and the limit's lines.
+share of the physical limit with LQR's share and the goal.
 """
 
 from __future__ import annotations
@@ -150,14 +150,14 @@ def main() -> None:
     (args.out / "training.json").write_text(json.dumps(rows, indent=2) + "\n")
     print(table)
 
-    # Top: return, the task's own score. Bottom: cost per step over LQR's, log scale, where the
-    # last percent of return (and the bar) can be seen.
+    # Top: return, the task's own score. Then cost per step over LQR's, log scale, where the last
+    # percent of return (and the bar) can be seen; and, for eval_roa runs, the map's share of the limit.
     lqr_share = None
     if any(run[3] is not None for runs in curves.values() for run in runs):
         # LQR's share of the limit on the same measurement as the runs' (the map's sub-grid).
         from segway_gym.control.baselines import baseline
+        from segway_gym.control.reachability import RegionOfAttraction
         from segway_gym.envs.registration import env_kwargs
-        from segway_gym.rl.experiment import RegionOfAttraction
 
         task, lqr = env_kwargs(args.env), baseline("lqr", env_kwargs(args.env))
         lqr_share = RegionOfAttraction(task, lqr).measure(lqr)["roa_fraction_of_limit"]

@@ -33,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -360,5 +361,39 @@ def packaged_limit(task: SegwayTask, tilts: np.ndarray, tilt_rates: np.ndarray) 
     return limit if limit.key == limit_key(task, tilts, tilt_rates) else None
 
 
-__all__ = ["FIELDS", "LIMIT_FILE", "LimitMap", "Plan", "PlanTracker", "RecoveryPlanner", "certify", "fraction_of_limit",
-           "limit_key", "linear_bound", "packaged_limit", "recovery_limit"]
+class RegionOfAttraction:
+    """train.py's ``eval_roa`` measurement: the share of evaluate.py's map (segway_gym.control.evaluation.roa_axes)
+    that a policy balances to the time limit, beside LQR's and, where it is known, the physical limit's.
+
+    It uses every ``stride``-th point of the map along each axis (441 of the 1681 starts for stride 2): a
+    map is 1000 batched steps of the policy, which would otherwise cost more than the training between
+    evaluations. The sub-grid's points are the map's own, so the packaged limit holds on it; evaluate.py
+    measures the whole map.
+    """
+
+    def __init__(self, env_kwargs: dict, reference: Callable, stride: int = 2):
+        from segway_gym.control.evaluation import roa_axes
+
+        self.env_kwargs = env_kwargs
+        task = SegwayTask.from_kwargs(**env_kwargs)
+        tilts, rates = roa_axes(task)
+        limit = packaged_limit(task, tilts, rates)
+        self.limit = None if limit is None else limit.recoverable[::stride, ::stride]
+        self.tilts, self.rates = tilts[::stride], rates[::stride]
+        self.lqr = float(self.covered(reference).mean())
+
+    def covered(self, policy: Callable) -> np.ndarray:
+        from segway_gym.control.evaluation import region_of_attraction
+
+        return region_of_attraction(policy, self.env_kwargs, self.tilts, self.rates)
+
+    def measure(self, policy: Callable) -> dict[str, float]:
+        covered = self.covered(policy)
+        metrics = {"roa_fraction": float(covered.mean()), "roa_ratio_to_lqr": float(covered.mean()) / self.lqr}
+        if self.limit is not None:
+            metrics["roa_fraction_of_limit"] = fraction_of_limit(covered, self.limit)
+        return metrics
+
+
+__all__ = ["FIELDS", "LIMIT_FILE", "LimitMap", "Plan", "PlanTracker", "RecoveryPlanner", "RegionOfAttraction",
+           "certify", "fraction_of_limit", "limit_key", "linear_bound", "packaged_limit", "recovery_limit"]

@@ -38,7 +38,7 @@ from typing import Any
 
 import yaml
 
-from segway_gym.control import evaluation
+from segway_gym.control import evaluation, reachability
 from segway_gym.control.baselines import baseline
 from segway_gym.rl import runs
 from segway_gym.rl.hyperparams import (
@@ -376,41 +376,6 @@ def keep_torch_threads(config: dict) -> None:
     torch.set_num_threads(config.get("threads", 1))
 
 
-class RegionOfAttraction:
-    """The ``eval_roa`` measurement: the share of evaluate.py's map (segway_gym.control.evaluation.roa_axes)
-    that a policy balances to the time limit, beside LQR's and, where it is known, the physical limit's.
-
-    It uses every ``stride``-th point of the map along each axis (441 of the 1681 starts for stride 2): a
-    map is 1000 batched steps of the policy, which would otherwise cost more than the training between
-    evaluations. The sub-grid's points are the map's own, so the packaged limit holds on it; evaluate.py
-    measures the whole map.
-    """
-
-    def __init__(self, env_kwargs: dict, reference: Callable, stride: int = 2):
-        from segway_gym.control import reachability
-        from segway_gym.envs.task import SegwayTask
-
-        self.env_kwargs = env_kwargs
-        task = SegwayTask.from_kwargs(**env_kwargs)
-        tilts, rates = evaluation.roa_axes(task)
-        limit = reachability.packaged_limit(task, tilts, rates)
-        self.limit = None if limit is None else limit.recoverable[::stride, ::stride]
-        self.tilts, self.rates = tilts[::stride], rates[::stride]
-        self.lqr = float(self.covered(reference).mean())
-
-    def covered(self, policy: Callable):
-        return evaluation.region_of_attraction(policy, self.env_kwargs, self.tilts, self.rates)
-
-    def measure(self, policy: Callable) -> dict[str, float]:
-        from segway_gym.control import reachability
-
-        covered = self.covered(policy)
-        metrics = {"roa_fraction": float(covered.mean()), "roa_ratio_to_lqr": float(covered.mean()) / self.lqr}
-        if self.limit is not None:
-            metrics["roa_fraction_of_limit"] = reachability.fraction_of_limit(covered, self.limit)
-        return metrics
-
-
 # Building ------------------------------------------------------------------------------------------------
 
 def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
@@ -508,7 +473,7 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             self.starts = evaluation.start_states(env_kwargs, hp["eval_episodes"], EVAL_SEED_OFFSET + config["seed"])
             reference = baseline("lqr", env_kwargs)
             self.lqr = evaluation.summarize(evaluation.rollout(reference, env_kwargs, self.starts))
-            self.roa = RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
+            self.roa = reachability.RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
             keep_torch_threads(config)
             record = folder.best_record()
             self.best = tuple(record["score"]) if record else None
