@@ -54,7 +54,7 @@ def meets_roa_goal(row: dict) -> bool:
     """Issue 10's goal for a run with ``eval_roa``: more of the map than LQR and >= 95% of the physical limit,
     with every nominal start balanced at <= 1.5x LQR's cost."""
     return (float(row["success_rate"]) == 1.0 and float(row["cost_ratio_to_lqr"]) <= 1.5
-            and float(row["roa_ratio_to_lqr"]) > 1.0 and float(row.get("roa_fraction_of_limit") or 0.0) >= 0.95)
+            and float(row["roa_ratio_to_lqr"]) > 1.0 and float(row["roa_fraction_of_limit"]) >= 0.95)
 
 
 def main() -> None:

@@ -289,22 +289,30 @@ def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_w
                                                 "eval_roa": True, "eval_freq": 5000}
 
 
-def test_training_keeps_its_torch_threads_after_an_evaluation_starts_numbas_thread_pool(tmp_path):
-    # numba's OpenMP layer sets OpenMP's thread count to every core when it starts (here: the map's batch,
-    # the first large enough for the numba backend), and torch shares it. A fresh process, so that the
-    # pool starts inside the run.
+@pytest.mark.parametrize("n_envs, extra", [(2, ["eval_roa:true"]), (256, [])],
+                         ids=["the map starts the pool", "the training env starts it"])
+def test_training_keeps_its_torch_threads_when_numbas_thread_pool_starts(n_envs, extra, tmp_path):
+    # numba's OpenMP layer sets OpenMP's thread count to every core in its first parallel pass (the first
+    # batch large enough for the numba backend: the map's 441 starts, or 256 training envs), and torch shares
+    # it. A fresh process, so that the pool starts inside the run; the thread count is read at every step.
     script = f"""
 import torch
 from segway_gym.rl import experiment
 config = experiment.new_config("ppo", None, [], 0, "batched", "cpu", 1, None,
-                               ["n_steps:64", "batch_size:64", "eval_roa:true"], timesteps=256, n_envs=2,
-                               eval_freq=128, eval_episodes=2)
-seen = []
-experiment.run(config, {str(tmp_path / "run")!r}, progress_bar=False, say=lambda line: None,
-               on_evaluation=lambda row: seen.append(torch.get_num_threads()) or True)
-print(seen)
+                               ["n_steps:8", "batch_size:64", *{extra!r}], timesteps=2048, n_envs={n_envs},
+                               eval_freq=1024, eval_episodes=2)
+seen = set()
+make_callback = experiment.make_callback
+def watched(*args, **kwargs):
+    callback = make_callback(*args, **kwargs)
+    on_step = callback._on_step
+    callback._on_step = lambda: seen.add(torch.get_num_threads()) or on_step()
+    return callback
+experiment.make_callback = watched
+experiment.run(config, {str(tmp_path / "run")!r}, progress_bar=False, say=lambda line: None)
+print(sorted(seen))
 """
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, env=ENV,
                             timeout=240)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "[1, 1]"
+    assert result.stdout.strip() == "[1]"

@@ -363,13 +363,14 @@ def score(row: dict) -> tuple[float, ...]:
 
 
 def keep_torch_threads(config: dict) -> None:
-    """Set torch's thread count to the run's (``threads``, 1 by default), again after every evaluation.
+    """Set torch's thread count to the run's (``threads``, 1 by default): at the start, and again once learn()
+    has reset the training env.
 
-    numba's OpenMP threading layer sets OpenMP's thread count to every core when it starts, which it does
-    the first time a batch is large enough for the numba backend (the region-of-attraction map, say),
-    and torch's CPU build shares that count: from then on the training would run on two threads, which
-    beside a busy core made PPO's updates ten times slower (measured: a 128 x 64 tanh took 0.4-11 ms
-    instead of 4 µs).
+    numba's OpenMP threading layer sets OpenMP's thread count to every core in its first parallel pass,
+    which comes with the first batch large enough for the numba backend (a training env of 256 envs, or
+    the region-of-attraction map), and torch's CPU build shares that count: from then on the training
+    would run on two threads, which beside a busy core made PPO's updates ten times slower (measured: a
+    128 x 64 tanh took 0.4-11 ms instead of 4 µs).
     """
     import torch
 
@@ -474,7 +475,6 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             reference = baseline("lqr", env_kwargs)
             self.lqr = evaluation.summarize(evaluation.rollout(reference, env_kwargs, self.starts))
             self.roa = reachability.RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
-            keep_torch_threads(config)
             record = folder.best_record()
             self.best = tuple(record["score"]) if record else None
             self.last_eval = self.last_checkpoint = 0
@@ -492,6 +492,9 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             return env if isinstance(env, VecNormalize) else None
 
         def _on_training_start(self) -> None:
+            # learn() has just reset the training env, after __init__ ran the evaluations' batches once: whichever
+            # started numba's pool has, and the later passes leave the count alone.
+            keep_torch_threads(config)
             self.last_eval = self.last_checkpoint = self.num_timesteps
             buffer = getattr(self.model, "replay_buffer", None)
             if buffer is not None:
@@ -535,7 +538,6 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             if self.best is None or score(row) > self.best:
                 self.best = score(row)
                 folder.save_best(self.model, normalizer, row)
-            keep_torch_threads(config)
             return row
 
         def checkpoint(self, kind: str = runs.ROLLING) -> Path:
