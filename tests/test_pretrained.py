@@ -26,7 +26,9 @@ def test_every_registered_env_ships_ppo_and_sac():
 def test_manifest_says_how_each_was_trained(env_id, algo):
     entry = pretrained.entry(env_id, algo)
     training = entry["training"]
-    assert training["algo"] == algo and training["env_id"] == env_id
+    # An agent is named by its algorithm, or, trained with a variant's file, by the algorithm and the variant.
+    assert training["env_id"] == env_id
+    assert algo == training["algo"] if not training.get("hyperparams") else algo.startswith(training["algo"] + "-")
     assert isinstance(training["seed"], int) and training["steps"] > 0
     assert len(training["commit"].split("-")[0]) == 40 and not training["commit"].endswith("dirty")
     assert training["config"]["policy"] and training["command"].startswith("train.py")
@@ -35,7 +37,7 @@ def test_manifest_says_how_each_was_trained(env_id, algo):
     with np.load(path, allow_pickle=False) as data:  # plain arrays: no pickle needed, none allowed
         assert "metadata" in data.files
     policy = pretrained.load(env_id, algo)
-    assert policy.metadata["env_id"] == env_id and policy.metadata["algo"] == algo
+    assert policy.metadata["env_id"] == env_id and policy.metadata["algo"] == training["algo"]
 
 
 @pytest.mark.parametrize(("env_id", "algo"), AGENTS)
@@ -72,7 +74,22 @@ def test_evaluate_py_scores_a_shipped_agent_without_torch():
 def test_each_agent_was_trained_with_the_packaged_config(env_id, algo):
     """A change to a hyperparameter file either retrains and reships its agent or keeps its values for it."""
     from segway_gym.rl.experiment import new_config
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR
 
     training = pretrained.entry(env_id, algo)["training"]
-    packaged = new_config(algo, env_id, [], training["seed"], "batched", "cpu", 1, None, [])["hyperparams"]
+    variant = training.get("hyperparams")
+    packaged = new_config(training["algo"], env_id, [], training["seed"], "batched", "cpu", 1,
+                          HYPERPARAMS_DIR / variant if variant else None, [])["hyperparams"]
     assert packaged == training["config"]
+
+
+def test_a_variant_is_named_by_the_packaged_file_it_was_trained_with(tmp_path):
+    from segway_gym.rl.shipping import hyperparams_file
+
+    assert hyperparams_file({"command": "train.py --algo ppo --seed 3"}) is None
+    assert hyperparams_file({"command": "train.py --hyperparams segway_gym/hyperparams/roa/ppo.yml --seed 3"}) \
+        == "roa/ppo.yml"
+    outside = tmp_path / "ppo.yml"
+    outside.write_text("Segway-v0: {}\n")
+    with pytest.raises(ValueError, match="ship agents of packaged configurations only"):
+        hyperparams_file({"command": f"train.py --hyperparams {outside}"})

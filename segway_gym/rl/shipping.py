@@ -1,8 +1,10 @@
 """Shipping a trained agent with the package: export it to ``segway_gym/pretrained/``, measure it, record it.
 
 ``python bench/ship_pretrained.py RUN/best_model.zip`` runs :func:`ship`: the
-model becomes ``pretrained/<env_id>/<algo>.npz`` and its manifest entry records
-how it was trained (the run's config, seed and steps, the commit) and two
+model becomes ``pretrained/<env_id>/<name>.npz`` (the name is the algorithm's, or a
+variant's such as ``ppo-roa`` for an agent trained with another packaged
+hyperparameter file) and its manifest entry records
+how it was trained (the run's config, seed and steps, the commit, the file) and two
 evaluations against LQR on the task it was trained on: the reported figures
 (``episodes`` starts from evaluate.py's ``seed``) and a short check that the
 tests repeat, so that a change to the env that breaks a shipped agent fails CI.
@@ -35,9 +37,29 @@ def zip_timesteps(path: Path) -> int | None:
         return None
 
 
+def hyperparams_file(config: dict) -> str | None:
+    """The packaged hyperparameter file a run was trained with, relative to segway_gym/hyperparams/ (None: the
+    algorithm's own), read from the train.py command its config records; ValueError for a file from elsewhere."""
+    import shlex
+
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR
+
+    words = shlex.split(config.get("command") or "")
+    if "--hyperparams" not in words:
+        return None
+    given = Path(words[words.index("--hyperparams") + 1])
+    for base in (Path.cwd(), HYPERPARAMS_DIR.parent.parent):
+        path = (base / given).resolve()
+        if path.is_file() and path.is_relative_to(HYPERPARAMS_DIR):
+            return path.relative_to(HYPERPARAMS_DIR).as_posix()
+    raise ValueError(f"the run was trained with --hyperparams {given}, not a file of {HYPERPARAMS_DIR}: ship agents "
+                     f"of packaged configurations only, so that the tests can check them against it")
+
+
 def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, seed: int = 0,
-         check_episodes: int = 20, check_seed: int = 1) -> dict:
-    """Export ``model_path`` into the package, measure it and write its manifest entry; returns the entry."""
+         check_episodes: int = 20, check_seed: int = 1, name: str | None = None) -> dict:
+    """Export ``model_path`` into the package as ``name`` (the algorithm's by default), measure it and write
+    its manifest entry; returns the entry."""
     from segway_gym.control.evaluation import score_against_lqr
     from segway_gym.envs import registration
     from segway_gym.rl.export import export_model
@@ -52,13 +74,17 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
     check = score_against_lqr(policy, task, check_episodes, check_seed)
     run_dir = runs.find_run_dir(model_path)
     config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
-    relative = Path(env_id) / f"{algo}.npz"
+    name = name or algo
+    if not name.replace("-", "").replace("_", "").isalnum():
+        raise ValueError(f"name must be letters, digits, - and _ (it becomes a file name), got {name!r}")
+    relative = Path(env_id) / f"{name}.npz"
     (pretrained.HERE / relative).parent.mkdir(parents=True, exist_ok=True)
     policy.save(pretrained.HERE / relative)
     entry = {
         "file": relative.as_posix(),
         "training": {"algo": algo, "env_id": env_id, "seed": config.get("seed"), "steps": zip_timesteps(model_path),
                      "model": model_path.name, "command": config.get("command"),
+                     "hyperparams": hyperparams_file(config),
                      "commit": config.get("commit") or source_commit(),
                      "config": config.get("hyperparams"), "env_kwargs": config.get("env_kwargs") or {}},
         "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in REPORTED}},
@@ -67,6 +93,6 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
                   "max_cost_ratio_to_lqr": check["cost_ratio_to_lqr"] * (1 + CHECK_MARGIN)},
     }
     manifest = pretrained.manifest() if pretrained.MANIFEST.is_file() else {}
-    manifest.setdefault(env_id, {})[algo] = entry
+    manifest.setdefault(env_id, {})[name] = entry
     pretrained.MANIFEST.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     return entry
