@@ -24,6 +24,16 @@ wall time until the map goal is first met (every nominal start balanced at <=
 1.5 x LQR's cost, more of the map than LQR, >= 95% of the physical limit) and the
 best model's map on the full evaluation, and the plot a third panel, the map's
 share of the physical limit with LQR's share and the goal.
+
+A configuration with ``eval_conditions`` (hyperparams/robust/ppo.yml) measures
+those conditions of the robustness suite at every evaluation: the table then adds
+the steps and wall time until the robust goal is first met (>= 95% success on
+the task's own evaluation, and more success than LQR and than the delay-aware
+LQR on each measured condition where that one falls), and the best
+model's robustness suite (evaluate.py --suite robust, 100 episodes a condition):
+its success on the task and on every condition where LQR or the delay-aware LQR
+falls below 100%, beside theirs. The plot's third panel is the
+mean success over the measured conditions, with the classical baselines'.
 """
 
 from __future__ import annotations
@@ -57,6 +67,27 @@ def meets_roa_goal(row: dict) -> bool:
             and float(row["roa_ratio_to_lqr"]) > 1.0 and float(row["roa_fraction_of_limit"]) >= 0.95)
 
 
+def meets_robust_goal(row: dict) -> bool:
+    """Issue 10's robustness goal for a run with ``eval_conditions``: >= 95% success on the task's own starts,
+    and ahead of the best classical baseline on every measured condition."""
+    return float(row["success_rate"]) >= 0.95 and float(row["conditions_ahead"]) == 1.0
+
+
+def suite_figures(results: dict, policy: str = "best_model") -> dict:
+    """From evaluate.py's robust.json: the policy's success on the robust default and, for every condition where
+    a classical baseline falls below 100%, (policy's success, {baseline: success}), and whether the policy is
+    ahead (segway_gym.control.suite.ahead) on all of those."""
+    from segway_gym.control.suite import ConditionCheck, ahead
+
+    cells = results["results"]
+    hard = {label: (row[policy]["success_rate"], {name: row[name]["success_rate"] for name in ConditionCheck.CLASSICAL})
+            for label, row in cells.items()
+            if min(row[name]["success_rate"] for name in ConditionCheck.CLASSICAL) < 1.0}
+    default = cells["robust default"][policy]["success_rate"]
+    return {"robust_default_success": default, "hard_conditions": hard,
+            "robust_goal_met": default >= 0.95 and all(ahead(p, c) for p, c in hard.values())}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
@@ -74,7 +105,7 @@ def main() -> None:
     from segway_gym.rl.tuning import Study, sweep_runs
 
     args.out.mkdir(parents=True, exist_ok=True)
-    rows, curves, lqr_returns, limit_fraction = [], {}, [], None
+    rows, curves, lqr_returns, limit_fraction, classical_conditions = [], {}, [], None, []
     for algo in args.algos:
         sweep = Study(algo=algo, env_id=args.env, name=f"bench-{algo}", out=args.out / algo,
                       trials=len(args.seeds), seeds=args.seeds, hyperparams_path=args.hyperparams,
@@ -99,16 +130,27 @@ def main() -> None:
             cost_ratios = np.array([float(r["cost_ratio_to_lqr"]) for r in history])
             # A run with eval_roa measures the map at every evaluation; its share of the physical limit is the curve.
             with_roa = "roa_fraction_of_limit" in history[0]
-            maps = np.array([float(r["roa_fraction_of_limit"]) for r in history]) if with_roa else None
-            curves.setdefault(algo, []).append((steps, returns, cost_ratios, maps))
+            with_conditions = "conditions_success" in history[0]
+            third = None  # the third panel's curve: the map's share of the limit, or the conditions' success
+            if with_roa:
+                third = np.array([float(r["roa_fraction_of_limit"]) for r in history])
+            elif with_conditions:
+                third = np.array([float(r["conditions_success"]) for r in history])
+                classical_conditions.append(float(history[0]["conditions_classical_success"]))
+            curves.setdefault(algo, []).append((steps, returns, cost_ratios, third))
             # LQR's return on the same 20 evaluation starts, recovered from the logged ratio.
             lqr_returns.append(float(history[0]["mean_return"]) / float(history[0]["return_ratio_to_lqr"]))
             first = next((r for r in history if meets_bar(r)), None)
             first_roa = next((r for r in history if meets_roa_goal(r)), None) if with_roa else None
+            first_robust = next((r for r in history if meets_robust_goal(r)), None) if with_conditions else None
             if not reuse:  # the plots, and with them the map, only where the run measured it
                 subprocess.run([sys.executable, str(ROOT / "evaluate.py"), str(run_dir / "best_model.zip"), "lqr",
                                 "--episodes", "100", "--seed", "0", "--out", str(run_dir / "eval"),
                                 *([] if with_roa else ["--no-plots"])], check=True)
+            if with_conditions and not reuse:
+                subprocess.run([sys.executable, str(ROOT / "evaluate.py"), str(run_dir / "best_model.zip"), "lqr",
+                                "lqr_delay", "--env", args.env, "--suite", "robust", "--episodes", "100", "--seed",
+                                "0", "--out", str(run_dir / "eval_suite")], check=True)
             results = json.loads((run_dir / "eval" / "results.json").read_text())
             best = results["policies"]["best_model"]
             if with_roa:
@@ -124,12 +166,20 @@ def main() -> None:
                     "wall_s_to_roa_goal": float(first_roa["wall_time_s"]) if first_roa else None,
                     "roa_fraction": best["roa_fraction"], "roa_fraction_of_limit": best["roa_fraction_of_limit"],
                     "lqr_roa_fraction": results["policies"]["lqr"]["roa_fraction"]} if with_roa else {}),
+                **({"steps_to_robust_goal": int(first_robust["timesteps"]) if first_robust else None,
+                    "wall_s_to_robust_goal": float(first_robust["wall_time_s"]) if first_robust else None,
+                    **suite_figures(json.loads((run_dir / "eval_suite" / "robust.json").read_text()))}
+                   if with_conditions else {}),
             })
     with_roa = any("roa_fraction" in r for r in rows)
-    roa_heads = (" steps, wall s to map goal | map covered | of the limit |", "---|---|---|") if with_roa else ("", "")
+    with_conditions = any("hard_conditions" in r for r in rows)
+    heads = [(" steps, wall s to map goal | map covered | of the limit |", "---|---|---|")] if with_roa else []
+    if with_conditions:
+        heads.append((" steps, wall s to robust goal | robust default (suite) | where LQR falls: success "
+                      "(LQR, delay-aware LQR) | robust goal met |", "---|---|---|---|"))
     lines = ["| algo | seed | steps to bar | wall s to bar | steps, wall s in all | success (100 ep) "
-             "| return / LQR | cost / LQR |" + roa_heads[0],
-             "|---|---|---|---|---|---|---|---|" + roa_heads[1]]
+             "| return / LQR | cost / LQR |" + "".join(h[0] for h in heads),
+             "|---|---|---|---|---|---|---|---|" + "".join(h[1] for h in heads)]
     for r in rows:
         reached = (f"{r['steps_to_bar']:,}", f"{r['wall_s_to_bar']:.0f}") if r["steps_to_bar"] else ("not reached",) * 2
         line = (f"| {r['algo']} | {r['seed']} | {reached[0]} | {reached[1]} | {r['steps']:,}, {r['wall_s']:.0f} "
@@ -138,6 +188,13 @@ def main() -> None:
             goal = (f"{r['steps_to_roa_goal']:,}, {r['wall_s_to_roa_goal']:.0f}" if r["steps_to_roa_goal"]
                     else "not reached")
             line += f" {goal} | {r['roa_fraction']:.1%} | {r['roa_fraction_of_limit']:.1%} |"
+        if "hard_conditions" in r:
+            goal = (f"{r['steps_to_robust_goal']:,}, {r['wall_s_to_robust_goal']:.0f}" if r["steps_to_robust_goal"]
+                    else "not reached")
+            hard = "; ".join(f"{label} {p:.0%} ({c['lqr']:.0%}, {c['lqr_delay']:.0%})"
+                             for label, (p, c) in r["hard_conditions"].items())
+            line += (f" {goal} | {r['robust_default_success']:.0%} | {hard} | "
+                     f"{'**yes**' if r['robust_goal_met'] else 'no'} |")
         lines.append(line)
     if with_roa:
         lines.append(f"\nLQR covers {rows[0]['lqr_roa_fraction']:.1%} of the map; the physical limit "
@@ -145,6 +202,12 @@ def main() -> None:
                      f"more of the map than LQR and >= 95% of the limit; the steps to it are those of the first "
                      f"evaluation that meets it (20 nominal starts, every other point of the map), the map and "
                      f"its share of the limit are the best model's on the whole map.")
+    if with_conditions:
+        lines.append("\nRobust goal: >= 95% success on the task's own evaluation, and more success than LQR and than "
+                     "the delay-aware LQR on each condition where that one falls below 100%; the steps to it "
+                     "are those of the first evaluation that meets it (the task's 20 starts, and the measured "
+                     "conditions on their own starts), the rest the best model's robustness suite (100 episodes a "
+                     "condition, seed 0).")
     table = "\n".join(lines)
     (args.out / "training.md").write_text(table + "\n")
     (args.out / "training.json").write_text(json.dumps(rows, indent=2) + "\n")
@@ -153,7 +216,7 @@ def main() -> None:
     # Top: return, the task's own score. Then cost per step over LQR's, log scale, where the last
     # percent of return (and the bar) can be seen; and, for eval_roa runs, the map's share of the limit.
     lqr_share = None
-    if any(run[3] is not None for runs in curves.values() for run in runs):
+    if with_roa:
         # LQR's share of the limit on the same measurement as the runs' (the map's sub-grid).
         from segway_gym.control.baselines import baseline
         from segway_gym.control.reachability import RegionOfAttraction
@@ -161,15 +224,17 @@ def main() -> None:
 
         task, lqr = env_kwargs(args.env), baseline("lqr", env_kwargs(args.env))
         lqr_share = RegionOfAttraction(task, lqr).measure(lqr)["roa_fraction_of_limit"]
-    panels = 3 if lqr_share is not None else 2
+    panels = 3 if with_roa or with_conditions else 2
     fig, axes = plt.subplots(panels, len(curves), figsize=(6 * len(curves), 3.75 * panels), squeeze=False,
                              sharex="col")
     for column, (algo, runs) in enumerate(curves.items()):
         # Only where every seed has evaluations: no extrapolation before the first or after the last.
         grid = np.linspace(max(run[0][0] for run in runs), min(run[0][-1] for run in runs), 100)
         panel_specs = [(1, "evaluation return (20 fixed-seed episodes)"), (2, "cost per step / LQR's (same episodes)")]
-        if panels == 3:
+        if with_roa:
             panel_specs.append((3, "share of the physical limit's map\n(every other point, as in training)"))
+        elif with_conditions:
+            panel_specs.append((3, "mean success on the measured\nsuite conditions (training evaluations)"))
         for row, (index, label) in enumerate(panel_specs):
             ax = axes[row][column]
             values = np.array([np.interp(grid, run[0], run[index]) for run in runs])
@@ -177,10 +242,14 @@ def main() -> None:
                             label=f"min–max over {len(runs)} seeds")
             ax.plot(grid, np.median(values, axis=0) if row else values.mean(axis=0),
                     label=f"{algo.upper()} {'median' if row else 'mean'}")
-            if row == 2:
+            if row == 2 and with_roa:
                 ax.axhline(lqr_share, color="black", linestyle="--", label="LQR")
                 ax.axhline(0.95, color="tab:red", linestyle=":", label="goal: 95% of the limit")
                 ax.set_ylim(0.5, 1.0)
+            elif row == 2:
+                ax.axhline(float(np.mean(classical_conditions)), color="black", linestyle="--",
+                           label="better of LQR and delay-aware LQR")
+                ax.set_ylim(0.0, 1.0)
             elif row:
                 ax.set_yscale("log")
                 ax.axhline(1.5, color="tab:red", linestyle=":", label="bar: 1.5 × LQR")

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -144,6 +145,9 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
      (["--algo", "sac", "--set", "policy:MirrorSACPolicy", "policy_kwargs:{activation_fn: relu}"], "must be odd"),
      (["--algo", "ppo", "--set", "train_env_kwargs:[1]"], "train_env_kwargs must be a mapping"),
      (["--algo", "ppo", "--set", "eval_roa:3"], "eval_roa must be true or false"),
+     (["--algo", "ppo", "--set", "eval_conditions:[tilt bias 9 rad]"], "unknown condition 'tilt bias 9 rad'"),
+     (["--algo", "ppo", "--set", "eval_conditions:tilt_bias_0_2_rad"], "must be a non-empty list"),
+     (["--algo", "ppo", "--set", "eval_condition_episodes:0"], "eval_condition_episodes must be"),
      (["--algo", "ppo", "--set", "train_env_kwargs:{tilt_weight: -1}"], "tilt_weight must be a finite number in [0,"),
      (["--algo", "ppo", "--env-kwargs", "no_such_argument:1"], "unexpected keyword argument")],
 )
@@ -270,6 +274,52 @@ def test_the_score_ranks_the_map_above_the_return_only_where_it_was_measured():
     fallen = {"success_rate": 0.95, "roa_fraction": 0.90, "mean_return": 999.0}
     assert score(wide) > score(narrow) > score(fallen)
     assert score({"success_rate": 1.0, "mean_return": 999.0}) > score({"success_rate": 1.0, "mean_return": 990.0})
+    steadier = {"success_rate": 1.0, "conditions_success": 0.7, "mean_return": 990.0}
+    assert score(steadier) > score({"success_rate": 1.0, "conditions_success": 0.6, "mean_return": 999.0})
+    assert score({**steadier, "roa_fraction": 0.8}) > score({**steadier, "roa_fraction": 0.7,
+                                                             "conditions_success": 0.9})
+
+
+def test_eval_conditions_record_each_conditions_success_and_pick_the_best_model_on_them(tmp_path):
+    out = tmp_path / "conditions"
+    result = run("train.py", "--algo", "ppo", "--env", "SegwayRobust-v0", "--timesteps", "2048", "--n-envs", "4",
+                 "--out", str(out), "--set", "n_steps:256", "batch_size:256",
+                 "eval_conditions:[tilt bias 0.2 rad, sensor_noise_50_robust]", "eval_condition_episodes:6", *FAST)
+    assert result.returncode == 0, result.stderr
+    with open(out / "evaluations.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) >= 2
+    keys = ("success_tilt_bias_0_2_rad", "success_sensor_noise_50_robust")
+    for row in rows:
+        success = [float(row[key]) for key in keys]
+        assert all(s in {k / 6 for k in range(7)} for s in success)  # six episodes each
+        assert float(row["conditions_success"]) == pytest.approx(np.mean(success))
+        assert 0.0 <= float(row["conditions_ahead"]) <= 1.0
+    best = yaml.safe_load((out / "best.yml").read_text())
+    chosen = max(rows, key=lambda r: (float(r["success_rate"]), float(r["conditions_success"]),
+                                      float(r["mean_return"])))
+    assert best["timesteps"] == int(float(chosen["timesteps"]))
+    assert best["score"] == [pytest.approx(float(chosen[k])) for k in ("success_rate", "conditions_success",
+                                                                        "mean_return")]
+
+
+def test_the_condition_check_plays_each_condition_as_the_suite_does():
+    # Same starts, machines, biases and noise as the suite's cell with that seed: LQR's success matches.
+    from segway_gym.control import baselines, suite
+    from segway_gym.envs.registration import ROBUST_DEFAULTS
+
+    check = suite.ConditionCheck(dict(ROBUST_DEFAULTS), ["sensor noise 50 × robust", "tilt_bias_0_2_rad"], 12, 7)
+    assert check.kwargs["tilt_bias_0_2_rad"]["observe_actions"] == 1  # as many past actions as the task shows
+    assert "obs_noise" not in check.kwargs["tilt_bias_0_2_rad"]  # the condition alone, not the robust default
+    cells = suite.run_suite({"lqr": "lqr", "lqr_delay": "lqr_delay"}, 12, 7, {"observe_actions": 1},
+                            suite.conditions_named(["sensor_noise_50_robust", "tilt_bias_0_2_rad"]))["results"]
+    by_key = dict(zip(check.kwargs, cells.values(), strict=True))
+    for key, cell in by_key.items():
+        assert check.classical[key] == {name: cell[name]["success_rate"] for name in ("lqr", "lqr_delay")}
+    measured = check.measure(baselines.baseline("lqr", {"observe_actions": 1}))
+    assert measured["success_sensor_noise_50_robust"] == by_key["sensor_noise_50_robust"]["lqr"]["success_rate"]
+    # LQR is never ahead of itself where it falls, and is where nothing falls.
+    assert measured["conditions_ahead"] == np.mean([min(c.values()) == 1.0 for c in check.classical.values()])
 
 
 def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_wide():
@@ -279,14 +329,15 @@ def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_w
     roa = yaml.safe_load((HYPERPARAMS_DIR / "roa" / "ppo.yml").read_text())
     differ = {key for key in packaged["Segway-v0"].keys() | roa["Segway-v0"].keys()
               if packaged["Segway-v0"].get(key) != roa["Segway-v0"].get(key)}
-    assert differ == {"n_timesteps", "env_wrapper"}
+    assert differ == {"n_timesteps", "env_wrapper", "n_epochs"}
+    assert roa["Segway-v0"]["n_epochs"] == packaged["Segway-v0"]["n_epochs"] // 2
     shaped, shorter = roa["Segway-v0"]["env_wrapper"]
     packaged_shaped, packaged_shorter = packaged["Segway-v0"]["env_wrapper"]
     assert shorter == packaged_shorter
     name = "segway_gym.envs.wrappers.ShapedReward"
     assert shaped[name] == {**packaged_shaped[name], "alive_bonus": 2.0, "max_cost": 2.0}
     assert roa[SCRIPT_SECTION]["Segway-v0"] == {"train_env_kwargs": {"reset_noise": [0.1, 0.5, 0.1, 2.5]},
-                                                "eval_roa": True, "eval_freq": 5000}
+                                                "eval_roa": True, "eval_freq": 2500}
 
 
 @pytest.mark.parametrize("n_envs, extra", [(2, ["eval_roa:true"]), (256, [])],

@@ -196,10 +196,8 @@ def run_robust_suite(args, env_kwargs: dict, resolved: dict) -> dict:
     from tqdm import tqdm
 
     from segway_gym.control import suite
-    from segway_gym.sim.disturbances import MODELS
 
-    disturbance_keys = {name for model in MODELS for name in model.__dataclass_fields__} | {"observe_actions"}
-    base = {k: v for k, v in env_kwargs.items() if k not in disturbance_keys}
+    base = suite.base_kwargs(env_kwargs)
     policies = {name: (spec if spec in _baseline_names() else resolved[name])
                 for name, spec in zip(resolved, args.policies, strict=True)}
     conditions = suite.robust_conditions()

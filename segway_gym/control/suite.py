@@ -14,6 +14,7 @@ per condition, the same machines, biases and first pushes.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -21,9 +22,12 @@ import numpy as np
 
 from segway_gym.control import baselines, evaluation
 from segway_gym.envs.registration import ROBUST_DEFAULTS
+from segway_gym.sim.disturbances import MODELS
 
 MACHINE_KEYS = ("params", "param_ranges")
 """The keyword arguments that describe the machine itself, which the classical baselines do not know."""
+DISTURBANCE_KEYS = frozenset({name for model in MODELS for name in model.__dataclass_fields__} | {"observe_actions"})
+"""The keyword arguments of the disturbance models (and the action observation): what each condition sets."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,28 @@ class Condition:
         if self.disturbance in ("nominal", "robust default"):
             return self.disturbance
         return f"{self.disturbance} {self.level:g}{' ' if self.unit else ''}{self.unit}"
+
+    @property
+    def key(self) -> str:
+        """The label as a column name: ``sensor noise 50 × robust`` is ``sensor_noise_50_robust``."""
+        return re.sub(r"[^0-9a-z]+", "_", self.label.lower()).strip("_")
+
+    def env_kwargs_on(self, base_kwargs: dict, observe_actions: int = 0) -> dict:
+        """The env keyword arguments of this condition over ``base_kwargs`` (the task's own settings), showing
+        at least ``observe_actions`` past actions (as many as a policy was trained to see)."""
+        kwargs = {**base_kwargs, **self.env_kwargs}
+        kwargs["observe_actions"] = max(observe_actions, kwargs.get("observe_actions", 0))
+        return kwargs
+
+
+def designed_for(env_kwargs: dict) -> dict:
+    """What a classical baseline is designed for under ``env_kwargs``: all of it but the machine itself."""
+    return {k: v for k, v in env_kwargs.items() if k not in MACHINE_KEYS}
+
+
+def base_kwargs(env_kwargs: dict) -> dict:
+    """A task's own settings (dt, limits, weights, machine...) without its disturbances: what the grid lies on."""
+    return {k: v for k, v in env_kwargs.items() if k not in DISTURBANCE_KEYS}
 
 
 def robust_conditions() -> list[Condition]:
@@ -63,6 +89,22 @@ def robust_conditions() -> list[Condition]:
     return grid
 
 
+def conditions_named(labels) -> list[Condition]:
+    """The grid's conditions of these labels (or keys), in the order given; ValueError names any unknown one."""
+    grid = robust_conditions()
+    by_name = {c.label: c for c in grid} | {c.key: c for c in grid}
+    if isinstance(labels, str) or not isinstance(labels, (list, tuple)) or not labels:
+        raise ValueError(f"eval_conditions must be a non-empty list of the robust suite's conditions, got {labels!r}")
+    unknown = [label for label in labels if not isinstance(label, str) or label not in by_name]
+    if unknown:
+        raise ValueError(f"eval_conditions: unknown condition {unknown[0]!r}; the suite's are "
+                         f"{', '.join(c.key for c in grid)}")
+    chosen = [by_name[label] for label in labels]
+    if len({c.key for c in chosen}) != len(chosen):
+        raise ValueError(f"eval_conditions names a condition twice: {labels!r}")
+    return chosen
+
+
 def run_suite(policies: dict[str, object], episodes: int = 100, seed: int = 0, base_kwargs: dict | None = None,
               conditions: list[Condition] | None = None,
               progress: Callable[[str], None] | None = None) -> dict:
@@ -81,9 +123,8 @@ def run_suite(policies: dict[str, object], episodes: int = 100, seed: int = 0, b
     starts = evaluation.start_states(base_kwargs, episodes, seed)
     results = {}
     for condition in conditions:
-        kwargs = {**base_kwargs, **condition.env_kwargs}
-        kwargs["observe_actions"] = max(shown, kwargs.get("observe_actions", 0))
-        design = {k: v for k, v in kwargs.items() if k not in MACHINE_KEYS}
+        kwargs = condition.env_kwargs_on(base_kwargs, shown)
+        design = designed_for(kwargs)
         results[condition.label] = {}
         for name, policy in policies.items():
             if progress is not None:
@@ -97,6 +138,60 @@ def run_suite(policies: dict[str, object], episodes: int = 100, seed: int = 0, b
             "conditions": [{"label": c.label, "disturbance": c.disturbance, "level": c.level, "unit": c.unit,
                             "env_kwargs": c.env_kwargs} for c in conditions],
             "results": results}
+
+
+class ConditionCheck:
+    """train.py's ``eval_conditions`` measurement: a policy's success on some of the grid's conditions, over
+    the task's own settings, beside the classical baselines' (:data:`CLASSICAL`) on the same starts,
+    machines, biases and noise.
+
+    >>> check = ConditionCheck({}, ["tilt_bias_0_2_rad"], episodes=4, seed=1)
+    >>> check.classical
+    {'tilt_bias_0_2_rad': {'lqr': 1.0, 'lqr_delay': 1.0}}
+    >>> check.measure(baselines.baseline("zero", {}))["success_tilt_bias_0_2_rad"]
+    0.0
+    """
+
+    CLASSICAL = ("lqr", "lqr_delay")
+    """The baselines a policy must beat on each condition (each designed for that condition's lag and delay)."""
+
+    def __init__(self, env_kwargs: dict, labels, episodes: int, seed: int):
+        from segway_gym.envs.task import SegwayTask
+
+        self.conditions = conditions_named(labels)
+        base = base_kwargs(env_kwargs)
+        shown = SegwayTask.from_kwargs(**env_kwargs).observe_actions
+        self.kwargs = {c.key: c.env_kwargs_on(base, shown) for c in self.conditions}
+        self.starts = evaluation.start_states(base, episodes, seed)
+        self.seed = seed
+        self.classical = {key: {name: self._success(baselines.baseline(name, designed_for(kwargs), seed), kwargs)
+                                for name in self.CLASSICAL} for key, kwargs in self.kwargs.items()}
+
+    def _success(self, policy, kwargs: dict) -> float:
+        return evaluation.summarize(evaluation.rollout(policy, kwargs, self.starts, seed=self.seed))["success_rate"]
+
+    def measure(self, policy) -> dict[str, float]:
+        """``success_KEY`` per condition; ``conditions_success``, their mean, beside the better classical
+        baseline's, ``conditions_classical_success``; ``conditions_ahead``, the share of the conditions where
+        the policy is :func:`ahead` of the baselines."""
+        success = {key: self._success(policy, kwargs) for key, kwargs in self.kwargs.items()}
+        return {**{f"success_{key}": s for key, s in success.items()},
+                "conditions_success": float(np.mean(list(success.values()))),
+                "conditions_classical_success": float(np.mean([max(c.values()) for c in self.classical.values()])),
+                "conditions_ahead": float(np.mean([ahead(s, self.classical[key]) for key, s in success.items()]))}
+
+
+def ahead(success: float, classical: dict[str, float]) -> bool:
+    """Whether a policy's success beats each classical baseline that falls below 100% there; where none
+    falls, whether it never falls either.
+
+    >>> ahead(0.6, {"lqr": 0.38, "lqr_delay": 0.38}), ahead(1.0, {"lqr": 0.0, "lqr_delay": 1.0})
+    (True, True)
+    >>> ahead(0.9, {"lqr": 0.0, "lqr_delay": 1.0}), ahead(0.98, {"lqr": 1.0, "lqr_delay": 1.0})
+    (True, False)
+    """
+    falling = [c for c in classical.values() if c < 1.0]
+    return all(success > c for c in falling) if falling else success == 1.0
 
 
 def table(suite: dict) -> str:

@@ -253,6 +253,11 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     def dt(self) -> float:
         return self.task.dt
 
+    def set_sensor(self, obs_noise=None, tilt_bias=None) -> None:
+        """Change the sensor noise levels or the tilt bias range from the next step (noise) or episode
+        (bias) on: a curriculum's step (:meth:`SegwayTask.with_sensor` says what may change)."""
+        self.task = self.task.with_sensor(obs_noise, tilt_bias)
+
     # Gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

@@ -162,6 +162,33 @@ class SegwayTask:
             kwargs.update(getattr(self, name).env_kwargs())
         return kwargs
 
+    def with_sensor(self, obs_noise=None, tilt_bias=None) -> SegwayTask:
+        """This task with other sensor noise levels or tilt bias range: what a curriculum over them changes
+        between episodes. The same components must stay noisy and the bias on or off, since the envs draw
+        (and so lay out their random streams) by them; a change that would alter that is a ValueError.
+
+        >>> task = SegwayTask.from_kwargs(obs_noise=[0, 0.003, 0.02, 0.02], tilt_bias=0.02)
+        >>> task.with_sensor(obs_noise=[0, 0.03, 0.2, 0.2], tilt_bias=0.1).sensor.tilt_bias
+        0.1
+        >>> task.with_sensor(obs_noise=[0.01, 0.03, 0.2, 0.2])
+        Traceback (most recent call last):
+        ...
+        ValueError: obs_noise must keep noise on the same components (1, 2, 3), got [0.01, 0.03, 0.2, 0.2]
+        """
+        changes = {}
+        if obs_noise is not None:
+            changes["obs_noise"] = obs_noise
+        if tilt_bias is not None:
+            changes["tilt_bias"] = tilt_bias
+        sensor = dataclasses.replace(self.sensor, **changes)
+        if sensor.noisy_components != self.sensor.noisy_components:
+            components = ", ".join(map(str, self.sensor.noisy_components)) or "none"
+            raise ValueError(f"obs_noise must keep noise on the same components ({components}), got {obs_noise!r}")
+        if sensor.draws != self.sensor.draws:
+            raise ValueError(f"tilt_bias must stay {'above' if self.sensor.draws else 'at'} 0 (it decides the "
+                             f"episodes' draws), got {tilt_bias!r}")
+        return dataclasses.replace(self, sensor=sensor)
+
     # Derived settings -------------------------------------------------------------------------
     @property
     def nominal(self) -> bool:

@@ -178,6 +178,11 @@ class SegwayVectorEnv(VectorEnv):
     def dt(self) -> float:
         return self.task.dt
 
+    def set_sensor(self, obs_noise=None, tilt_bias=None) -> None:
+        """Change the sensor noise levels or the tilt bias range from the next step (noise) or episode
+        (bias) on: a curriculum's step (:meth:`SegwayTask.with_sensor` says what may change)."""
+        self.task = self.task.with_sensor(obs_noise, tilt_bias)
+
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
         if isinstance(seed, (list, tuple)):
             # Gymnasium's vector API allows one seed per env; the batch has one generator.

@@ -38,10 +38,13 @@ from typing import Any
 
 import yaml
 
-from segway_gym.control import evaluation, reachability
+from segway_gym.control import evaluation, reachability, suite
 from segway_gym.control.baselines import baseline
+from segway_gym.envs.task import SegwayTask
 from segway_gym.rl import runs
+from segway_gym.rl.curriculum import SensorCurriculum
 from segway_gym.rl.hyperparams import (
+    CONDITION_EPISODES,
     ConfigError,
     algorithm_kwargs,
     complete,
@@ -354,12 +357,15 @@ def _append_row(path: Path, row: dict) -> None:
         os.fsync(handle.fileno())
 
 
+SCORE_KEYS = ("success_rate", "roa_fraction", "conditions_success", "mean_return")
+"""What makes one evaluation better than another, in order, where the row has them: success on the task's
+starts; with ``eval_roa``, the region of attraction; with ``eval_conditions``, the mean success over those
+conditions; then return."""
+
+
 def score(row: dict) -> tuple[float, ...]:
-    """What makes one evaluation better than another: success first, then return; with ``eval_roa``, success,
-    then the region of attraction, then return."""
-    if "roa_fraction" in row:
-        return float(row["success_rate"]), float(row["roa_fraction"]), float(row["mean_return"])
-    return float(row["success_rate"]), float(row["mean_return"])
+    """The evaluation's :data:`SCORE_KEYS` that it has, as a tuple that compares as "better"."""
+    return tuple(float(row[key]) for key in SCORE_KEYS if key in row)
 
 
 def keep_torch_threads(config: dict) -> None:
@@ -379,6 +385,23 @@ def keep_torch_threads(config: dict) -> None:
 
 # Building ------------------------------------------------------------------------------------------------
 
+def training_kwargs(config: dict, env_kwargs: dict) -> dict:
+    """The training env's arguments: the task's, with the config's ``train_env_kwargs`` on top."""
+    return {**env_kwargs, **(config["hyperparams"].get("train_env_kwargs") or {})}
+
+
+def training_curriculum(config: dict, train_kwargs: dict) -> SensorCurriculum | None:
+    """The config's sensor curriculum over the training env of ``train_kwargs`` (None without one)."""
+    hp = config["hyperparams"]
+    if hp.get("curriculum") is None:
+        return None
+    try:
+        return SensorCurriculum.from_spec(hp["curriculum"], SegwayTask.from_kwargs(**train_kwargs), hp["n_timesteps"])
+    except (TypeError, ValueError) as error:
+        message = str(error)
+        raise ConfigError(message if message.startswith("curriculum") else f"curriculum: {message}") from None
+
+
 def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
     """The training VecEnv of the task ``env_kwargs``, monitored into ``monitor`` (a CSV file for the batched env,
     else a folder).
@@ -395,7 +418,9 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
 
     hp = config["hyperparams"]
     wrappers = hp.get("env_wrapper")
-    env_kwargs = {**env_kwargs, **(hp.get("train_env_kwargs") or {})}
+    env_kwargs = training_kwargs(config, env_kwargs)
+    if hp.get("curriculum") is not None:
+        training_curriculum(config, env_kwargs)  # refused here, before anything trains
     try:
         if config["vec_env"] == "batched":
             env_kwargs = {**env_kwargs, **as_env_kwargs(wrappers)}
@@ -475,6 +500,13 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             reference = baseline("lqr", env_kwargs)
             self.lqr = evaluation.summarize(evaluation.rollout(reference, env_kwargs, self.starts))
             self.roa = reachability.RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
+            self.curriculum = training_curriculum(config, training_kwargs(config, env_kwargs))
+            self.curriculum_stage: int | None = None
+            self.conditions = None
+            if hp.get("eval_conditions"):
+                self.conditions = suite.ConditionCheck(env_kwargs, hp["eval_conditions"],
+                                                       hp.get("eval_condition_episodes", CONDITION_EPISODES),
+                                                       EVAL_SEED_OFFSET + config["seed"])
             record = folder.best_record()
             self.best = tuple(record["score"]) if record else None
             self.last_eval = self.last_checkpoint = 0
@@ -496,6 +528,7 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
             # started numba's pool has, and the later passes leave the count alone.
             keep_torch_threads(config)
             self.last_eval = self.last_checkpoint = self.num_timesteps
+            self.follow_curriculum()
             buffer = getattr(self.model, "replay_buffer", None)
             if buffer is not None:
                 size = sum(getattr(buffer, name).nbytes for name in ("observations", "next_observations", "actions",
@@ -506,6 +539,18 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
                     warnings.warn(f"the replay buffer ({size / 2**30:.1f} GiB) is larger than "
                                   f"{REPLAY_BUFFER_LIMIT / 2**30:.0f} GiB and is not saved with the checkpoints: "
                                   f"a resume starts with an empty one", stacklevel=2)
+
+        def _on_rollout_start(self) -> None:
+            self.follow_curriculum()
+
+        def follow_curriculum(self) -> None:
+            """The training env's sensor at the curriculum's stage for this step count (set when it changes)."""
+            if self.curriculum is None:
+                return
+            stage = self.curriculum.stage(self.num_timesteps)
+            if stage != self.curriculum_stage:
+                self.training_env.env_method("set_sensor", **self.curriculum.levels(stage))
+                self.curriculum_stage = stage
 
         def _on_step(self) -> bool:
             if self.num_timesteps - self.last_eval >= hp["eval_freq"]:
@@ -530,6 +575,10 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
                 evaluation.summarize(evaluation.rollout(policy, env_kwargs, self.starts)), self.lqr)
             if self.roa is not None:
                 metrics.update(self.roa.measure(policy))
+            if self.conditions is not None:
+                metrics.update(self.conditions.measure(policy))
+            if self.curriculum is not None:  # how far the training env's sensor has come, 0 to 1
+                metrics["curriculum_progress"] = self.curriculum_stage / self.curriculum.stages
             row = {"timesteps": self.num_timesteps, "wall_time_s": round(time.time() - self.started, 2), **metrics}
             self.history.append(row)
             folder.append_evaluation(row)

@@ -40,10 +40,12 @@ from segway_gym.rl.models import ALGORITHMS, algorithm_class
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
-               "eval_roa", "train_env_kwargs", "env_wrapper", "env_kwargs", "noise_type", "noise_std")
+               "eval_roa", "eval_conditions", "eval_condition_episodes", "train_env_kwargs", "curriculum",
+               "env_wrapper", "env_kwargs", "noise_type", "noise_std")
 SCRIPT_SECTION = "train.py"
 """The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
-TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "eval_roa", "train_env_kwargs")
+TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "eval_roa", "eval_conditions",
+                 "eval_condition_episodes", "train_env_kwargs", "curriculum")
 """The keys of :data:`SCRIPT_KEYS` that RL Zoo does not know: a file RL Zoo reads keeps them in its train.py
 section."""
 SEARCH_SECTION = "search"
@@ -53,8 +55,12 @@ UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_k
 DEFAULTS = {"policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 1, "eval_freq": 10_000, "eval_episodes": 20,
             "checkpoint_freq": 50_000}
 """train.py's own settings where a hyperparameter file leaves them out."""
-POSITIVE_INTS = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "n_steps", "batch_size",
-                 "n_epochs", "buffer_size", "learning_starts", "gradient_steps", "policy_delay")
+CONDITION_EPISODES = 50
+"""Episodes per condition of ``eval_conditions`` unless ``eval_condition_episodes`` says otherwise: success
+rates near LQR's 32-94% on the hard conditions need more than the 20 nominal evaluation episodes."""
+POSITIVE_INTS = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "eval_condition_episodes", "checkpoint_freq",
+                 "n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts", "gradient_steps",
+                 "policy_delay")
 SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
@@ -186,6 +192,13 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
             schedule(key, hp[key])
     if not isinstance(hp.get("eval_roa", False), bool):
         raise ConfigError(f"eval_roa must be true or false, got {hp['eval_roa']!r}")
+    if hp.get("eval_conditions") is not None:
+        from segway_gym.control.suite import conditions_named
+
+        try:
+            conditions_named(hp["eval_conditions"])
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
     for key in ("policy_kwargs", "train_env_kwargs", "env_kwargs"):
         if hp.get(key) is not None and not isinstance(hp[key], dict):
             raise ConfigError(f"{key} must be a mapping of arguments, got {hp[key]!r}")

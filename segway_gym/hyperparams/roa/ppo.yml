@@ -1,7 +1,8 @@
 # PPO on Segway-v0 for a larger region of attraction (README "Evaluate"): ppo.yml's Segway-v0 entry
 # (tests/test_train.py checks that they agree), trained from starts across the whole map that
 # evaluate.py draws (|phi0| up to the 0.5 rad tilt limit, |phi_dot0| up to 2.5 rad/s), with twice
-# the alive bonus and the cost cap in training, and with its best model chosen on the map.
+# the alive bonus and the cost cap in training, half the epochs per update, and with its best
+# model chosen on the map.
 # Each evaluation scores the 20 nominal starts, as any run's, then every other point of the 41 x 41
 # map; the best model is the one with the most of the map among those that balance every nominal
 # start. An RL Baselines3 Zoo config too (it ignores the train.py section):
@@ -21,7 +22,9 @@ Segway-v0:
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
   n_steps: 256
   batch_size: 128
-  n_epochs: 20
+  # Half Segway-v0's epochs per update: each update moves the policy less, so the map, which swings by
+  # several points between evaluations, swings less (with 20, seed 4's best model covered 80.1%).
+  n_epochs: 10
   gamma: 0.998
   gae_lambda: 0.98
   learning_rate: lin_4.8e-4
@@ -34,4 +37,4 @@ train.py:
   Segway-v0:
     train_env_kwargs: {reset_noise: [0.1, 0.5, 0.1, 2.5]}
     eval_roa: true
-    eval_freq: 5000  # the map changes much from one evaluation to the next: look twice as often
+    eval_freq: 2500  # the map changes much from one evaluation to the next: look four times as often
