@@ -274,8 +274,9 @@ def test_the_score_ranks_the_map_above_the_return_only_where_it_was_measured():
     fallen = {"success_rate": 0.95, "roa_fraction": 0.90, "mean_return": 999.0}
     assert score(wide) > score(narrow) > score(fallen)
     assert score({"success_rate": 1.0, "mean_return": 999.0}) > score({"success_rate": 1.0, "mean_return": 990.0})
-    steadier = {"success_rate": 1.0, "conditions_success": 0.7, "mean_return": 990.0}
-    assert score(steadier) > score({"success_rate": 1.0, "conditions_success": 0.6, "mean_return": 999.0})
+    steadier = {"success_rate": 1.0, "conditions_ahead": 0.5, "conditions_success": 0.7, "mean_return": 990.0}
+    assert score(steadier) > score({**steadier, "conditions_success": 0.6, "mean_return": 999.0})
+    assert score({**steadier, "conditions_ahead": 1.0, "conditions_success": 0.5}) > score(steadier)
     assert score({**steadier, "roa_fraction": 0.8}) > score({**steadier, "roa_fraction": 0.7,
                                                              "conditions_success": 0.9})
 
@@ -296,11 +297,10 @@ def test_eval_conditions_record_each_conditions_success_and_pick_the_best_model_
         assert float(row["conditions_success"]) == pytest.approx(np.mean(success))
         assert 0.0 <= float(row["conditions_ahead"]) <= 1.0
     best = yaml.safe_load((out / "best.yml").read_text())
-    chosen = max(rows, key=lambda r: (float(r["success_rate"]), float(r["conditions_success"]),
-                                      float(r["mean_return"])))
+    keys = ("success_rate", "conditions_ahead", "conditions_success", "mean_return")
+    chosen = max(rows, key=lambda r: tuple(float(r[k]) for k in keys))
     assert best["timesteps"] == int(float(chosen["timesteps"]))
-    assert best["score"] == [pytest.approx(float(chosen[k])) for k in ("success_rate", "conditions_success",
-                                                                        "mean_return")]
+    assert best["score"] == [pytest.approx(float(chosen[k])) for k in keys]
 
 
 def test_the_condition_check_plays_each_condition_as_the_suite_does():

@@ -357,10 +357,10 @@ def _append_row(path: Path, row: dict) -> None:
         os.fsync(handle.fileno())
 
 
-SCORE_KEYS = ("success_rate", "roa_fraction", "conditions_success", "mean_return")
+SCORE_KEYS = ("success_rate", "roa_fraction", "conditions_ahead", "conditions_success", "mean_return")
 """What makes one evaluation better than another, in order, where the row has them: success on the task's
-starts; with ``eval_roa``, the region of attraction; with ``eval_conditions``, the mean success over those
-conditions; then return."""
+starts; with ``eval_roa``, the region of attraction; with ``eval_conditions``, the share of those conditions
+where the policy is ahead of the classical baselines, then its mean success over them; then return."""
 
 
 def score(row: dict) -> tuple[float, ...]:
