@@ -340,6 +340,22 @@ def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_w
                                                 "eval_roa": True, "eval_freq": 2500}
 
 
+def test_the_robust_bias_config_is_the_packaged_robust_config_with_its_changes_named():
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION, load_hyperparams
+
+    packaged = load_hyperparams("ppo", "SegwayRobust-v0")
+    robust = yaml.safe_load((HYPERPARAMS_DIR / "robust" / "ppo.yml").read_text())
+    entry = robust["SegwayRobust-v0"]
+    differ = {key for key in packaged.keys() | entry.keys() if packaged.get(key) != entry.get(key)}
+    assert differ == {"n_timesteps", "env_wrapper"}
+    (shaped, _), (packaged_shaped, _) = entry["env_wrapper"], packaged["env_wrapper"]
+    name = "segway_gym.envs.wrappers.ShapedReward"
+    assert shaped[name] == {**packaged_shaped[name], "position_weight": 10.0, "alive_bonus": 2.0}
+    assert robust[SCRIPT_SECTION]["SegwayRobust-v0"] == {
+        "train_env_kwargs": {"reset_noise": [2.0, 0.1, 0.1, 0.1]}, "curriculum": {"tilt_bias": 0.2, "until": 0.7},
+        "eval_conditions": ["sensor_noise_50_robust", "tilt_bias_0_2_rad"]}
+
+
 @pytest.mark.parametrize("n_envs, extra", [(2, ["eval_roa:true"]), (256, [])],
                          ids=["the map starts the pool", "the training env starts it"])
 def test_training_keeps_its_torch_threads_when_numbas_thread_pool_starts(n_envs, extra, tmp_path):

@@ -58,16 +58,23 @@ def test_packaged_files_hold_only_what_rl_zoo_passes_on(path):
 
 @pytest.mark.parametrize("path", ALL_FILES, ids=file_id)
 def test_train_py_reads_policy_kwargs_as_rl_zoo_evaluates_them(path):
-    raw = yaml.safe_load(path.read_text())["Segway-v0"]
-    hp = complete(load_hyperparams(path.stem, "Segway-v0", path), path.stem)
-    ours = algorithm_kwargs(hp, path.stem).get("policy_kwargs", {})
-    if isinstance(raw.get("policy_kwargs"), str):  # our own file: evaluating it is what RL Zoo does
-        zoo = eval(raw["policy_kwargs"], {"nn": torch.nn, "th": torch, "dict": dict})  # noqa: S307
-        assert ours == zoo
-    policy = resolve_policy(hp["policy"], path.stem, hp.get("normalize"))
-    if "." in raw["policy"]:  # a class by dotted path: the very class RL Zoo imports
-        module, _, name = raw["policy"].rpartition(".")
-        assert policy is getattr(__import__(module, fromlist=[name]), name)
+    data = yaml.safe_load(path.read_text())
+    for env_id in (key for key in data if key not in SECTIONS):
+        raw = data[env_id]
+        hp = complete(load_hyperparams(path.stem, env_id, path), path.stem)
+        ours = algorithm_kwargs(hp, path.stem).get("policy_kwargs", {})
+        if isinstance(raw.get("policy_kwargs"), str):  # our own file: evaluating it is what RL Zoo does
+            # (The tracking entries name our feature extractors, which train.py resolves by name.)
+            from segway_gym.rl import symmetric
+
+            names = {"nn": torch.nn, "th": torch, "dict": dict, "ErrorObservation": symmetric.ErrorObservation,
+                     "ScaledObservation": symmetric.ScaledObservation}
+            zoo = eval(raw["policy_kwargs"], names)  # noqa: S307
+            assert ours == zoo
+        policy = resolve_policy(hp["policy"], path.stem, hp.get("normalize"))
+        if "." in raw["policy"]:  # a class by dotted path: the very class RL Zoo imports
+            module, _, name = raw["policy"].rpartition(".")
+            assert policy is getattr(__import__(module, fromlist=[name]), name)
 
 
 def test_train_py_section_is_merged_and_hidden_from_rl_zoo():
