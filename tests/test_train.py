@@ -148,6 +148,9 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
      (["--algo", "ppo", "--set", "eval_conditions:[tilt bias 9 rad]"], "unknown condition 'tilt bias 9 rad'"),
      (["--algo", "ppo", "--set", "eval_conditions:tilt_bias_0_2_rad"], "must be a non-empty list"),
      (["--algo", "ppo", "--set", "eval_condition_episodes:0"], "eval_condition_episodes must be"),
+     (["--algo", "ppo", "--set", "curriculum:{obs_noise: [0, 0.03, 0.2, 0.2]}"],
+      "curriculum: obs_noise must keep noise on the same components (none)"),
+     (["--algo", "ppo", "--env", "SegwayRobust-v0", "--set", "curriculum:{speed: 1}"], "curriculum: unknown key"),
      (["--algo", "ppo", "--set", "train_env_kwargs:{tilt_weight: -1}"], "tilt_weight must be a finite number in [0,"),
      (["--algo", "ppo", "--env-kwargs", "no_such_argument:1"], "unexpected keyword argument")],
 )

@@ -419,8 +419,7 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
     hp = config["hyperparams"]
     wrappers = hp.get("env_wrapper")
     env_kwargs = training_kwargs(config, env_kwargs)
-    if hp.get("curriculum") is not None:
-        training_curriculum(config, env_kwargs)  # refused here, before anything trains
+    training_curriculum(config, env_kwargs)  # a bad curriculum is refused here, before anything trains
     try:
         if config["vec_env"] == "batched":
             env_kwargs = {**env_kwargs, **as_env_kwargs(wrappers)}
