@@ -355,7 +355,7 @@ def test_the_robust_bias_config_is_the_packaged_robust_config_with_its_changes_n
     name = "segway_gym.envs.wrappers.ShapedReward"
     assert shaped[name] == {**packaged_shaped[name], "position_weight": 10.0, "alive_bonus": 2.0}
     assert robust[SCRIPT_SECTION]["SegwayRobust-v0"] == {
-        "train_env_kwargs": {"reset_noise": [2.0, 0.1, 0.1, 0.1]}, "curriculum": {"tilt_bias": 0.2, "until": 0.7},
+        "train_env_kwargs": {"reset_noise": [2.0, 0.1, 0.1, 0.1]},
         "eval_conditions": ["sensor_noise_50_robust", "tilt_bias_0_2_rad"]}
 
 

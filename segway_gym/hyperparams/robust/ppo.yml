@@ -1,8 +1,8 @@
 # PPO on SegwayRobust-v0 trained to hold a large IMU tilt bias (README "Robustness"): ppo.yml's
 # SegwayRobust-v0 entry (tests/test_train.py checks that they agree) with a stiffer position term, a
-# larger alive bonus, training starts across the track and a curriculum over the tilt bias, and with
-# its best model chosen on two of the robustness suite's conditions. An RL Baselines3 Zoo config too
-# (RL Zoo ignores the train.py section, and with it the curriculum):
+# larger alive bonus and training starts across the track, and with its best model chosen on two of
+# the robustness suite's conditions. An RL Baselines3 Zoo config too (RL Zoo ignores the train.py
+# section, and with it the wide starts):
 #   python train.py --algo ppo --hyperparams segway_gym/hyperparams/robust/ppo.yml --out runs/ppo_robust
 SegwayRobust-v0:
   n_timesteps: 3.0e+5
@@ -33,8 +33,7 @@ train.py:
     # Starts anywhere within 2 m of the middle of the track: in 2.5 s training episodes from the
     # middle, a policy that drifts slowly never meets the track's end, and learns to drift (it
     # balanced every training episode and none of the 10 s evaluations).
+    # A curriculum growing the bias to ±0.2 rad (curriculum: {tilt_bias: 0.2, until: 0.7}) held the
+    # bias as well, with more falls under 500 N pushes (79-97% against 98-100%): not needed.
     train_env_kwargs: {reset_noise: [2.0, 0.1, 0.1, 0.1]}
-    # The bias range grows from the robust default's ±0.02 rad to ±0.2 rad over the first 70% of
-    # the steps; trained at ±0.25 rad from the start, PPO never learned to balance.
-    curriculum: {tilt_bias: 0.2, until: 0.7}
     eval_conditions: [sensor_noise_50_robust, tilt_bias_0_2_rad]
