@@ -93,3 +93,26 @@ def test_a_variant_is_named_by_the_packaged_file_it_was_trained_with(tmp_path):
     outside.write_text("Segway-v0: {}\n")
     with pytest.raises(ValueError, match="ship agents of packaged configurations only"):
         hyperparams_file({"command": f"train.py --hyperparams {outside}"})
+
+
+def test_shipping_refuses_before_it_writes_anything(tmp_path):
+    """A bad name, or a run trained from a file outside the package, leaves segway_gym/pretrained as it was."""
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR
+    from segway_gym.rl.shipping import ship
+
+    outside = tmp_path / "ppo.yml"
+    outside.write_text((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    result = subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--hyperparams", str(outside),
+                             "--timesteps", "512", "--n-envs", "2", "--eval-freq", "512", "--eval-episodes", "2",
+                             "--out", str(tmp_path / "run"), "--no-progress", "--set", "n_steps:256",
+                             "batch_size:256"], capture_output=True, text=True, cwd=ROOT, timeout=240)
+    assert result.returncode == 0, result.stderr
+    before = {path: path.read_bytes() for path in pretrained.HERE.rglob("*") if path.is_file()
+              and "__pycache__" not in path.parts}
+    with pytest.raises(ValueError, match="ship agents of packaged configurations only"):
+        ship(tmp_path / "run" / "best_model.zip", name="ppo-outside")
+    with pytest.raises(ValueError, match="name must be letters, digits"):
+        ship(tmp_path / "run" / "best_model.zip", name="../escape")
+    after = {path: path.read_bytes() for path in pretrained.HERE.rglob("*") if path.is_file()
+             and "__pycache__" not in path.parts}
+    assert after == before

@@ -66,17 +66,19 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
 
     model_path = Path(model_path)
     algo, env_id, _ = models.model_settings(model_path, algo)
+    # Everything that can refuse the agent comes before anything is written into the package.
+    name = name or algo
+    if not name.replace("-", "").replace("_", "").isalnum():
+        raise ValueError(f"name must be letters, digits, - and _ (it becomes a file name), got {name!r}")
+    run_dir = runs.find_run_dir(model_path)
+    config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
+    hyperparams = hyperparams_file(config)
     with tempfile.TemporaryDirectory() as folder:
         policy, _ = export_model(model_path, Path(folder) / "policy.npz", algo)
     env_id = policy.metadata["env_id"]
     task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
     figures = score_against_lqr(policy, task, episodes, seed)
     check = score_against_lqr(policy, task, check_episodes, check_seed)
-    run_dir = runs.find_run_dir(model_path)
-    config = (runs.load_config(run_dir) if run_dir is not None else None) or {}
-    name = name or algo
-    if not name.replace("-", "").replace("_", "").isalnum():
-        raise ValueError(f"name must be letters, digits, - and _ (it becomes a file name), got {name!r}")
     relative = Path(env_id) / f"{name}.npz"
     (pretrained.HERE / relative).parent.mkdir(parents=True, exist_ok=True)
     policy.save(pretrained.HERE / relative)
@@ -84,7 +86,7 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
         "file": relative.as_posix(),
         "training": {"algo": algo, "env_id": env_id, "seed": config.get("seed"), "steps": zip_timesteps(model_path),
                      "model": model_path.name, "command": config.get("command"),
-                     "hyperparams": hyperparams_file(config),
+                     "hyperparams": hyperparams,
                      "commit": config.get("commit") or source_commit(),
                      "config": config.get("hyperparams"), "env_kwargs": config.get("env_kwargs") or {}},
         "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in REPORTED}},
