@@ -69,7 +69,7 @@ def meets_roa_goal(row: dict) -> bool:
 
 def meets_robust_goal(row: dict) -> bool:
     """Issue 10's robustness goal for a run with ``eval_conditions``: >= 95% success on the task's own starts,
-    and ahead of the best classical baseline on every measured condition."""
+    and ahead of the classical baselines (segway_gym.control.suite.ahead) on every measured condition."""
     return float(row["success_rate"]) >= 0.95 and float(row["conditions_ahead"]) == 1.0
 
 

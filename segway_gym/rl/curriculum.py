@@ -1,11 +1,10 @@
 """A curriculum over the sensor: training starts at the task's noise and tilt bias and grows them in stages.
 
-Trained at once on 10 times the robust default's sensor noise, or on a ±0.25 rad
-tilt bias, PPO never learns to balance (README "Robustness"): nearly every
-early episode falls before any signal of how to stay up comes back. Starting at
-the task's own levels, where it learns in 50k steps, and growing them while it
-trains lets it keep up. The hyperparameter file's ``train.py`` section names the
-levels to reach and when::
+Training can start where the task is easy and meet the harder sensor later. In
+README "Robustness" it held a ±0.2 rad bias (grown from ±0.02) once the training
+starts were wide, but so did training on the wide starts alone, and no noise
+curriculum made PPO robust to 50x noise; the packaged files use none. The
+hyperparameter file's ``train.py`` section names the levels to reach and when::
 
     train.py:
       SegwayRobust-v0:
