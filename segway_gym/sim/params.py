@@ -17,8 +17,31 @@ PARAM_LIMITS = (1e-6, 1e6)
 overflow the float arithmetic within a step (a 1e300 N·m motor, say)."""
 
 
+class MachineParams:
+    """What every machine's parameter dataclass shares: each field a number in :data:`PARAM_LIMITS` (ValueError
+    naming the class and the field otherwise), ``replace`` validated alike, ``as_dict``."""
+
+    __slots__ = ()
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            # Plain floats, so the physics never sees numpy scalars or ints.
+            value = number(f"{type(self).__name__}.{field.name}", getattr(self, field.name), *PARAM_LIMITS)
+            object.__setattr__(self, field.name, value)
+
+    def replace(self, **changes: float):
+        """A copy with some fields changed (validated like the constructor)."""
+        unknown = set(changes) - {field.name for field in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(f"unknown {type(self).__name__} field(s): {sorted(unknown)}")
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
 @dataclass(frozen=True, slots=True)
-class SegwayParams:
+class SegwayParams(MachineParams):
     """Physical parameters of the planar Segway (``docs/physics.md``).
 
     The defaults describe a full-size Segway PT carrying an adult rider. They are
@@ -59,22 +82,6 @@ class SegwayParams:
     """g, m/s²: gravitational acceleration."""
     max_torque: float = 200.0
     """N·m: motor torque limit ``|u|`` <= max_torque; an action of ±1 applies it."""
-
-    def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            # Plain floats, so the physics never sees numpy scalars or ints.
-            value = number(f"SegwayParams.{field.name}", getattr(self, field.name), *PARAM_LIMITS)
-            object.__setattr__(self, field.name, value)
-
-    def replace(self, **changes: float) -> SegwayParams:
-        """A copy with some fields changed (validated like the constructor)."""
-        unknown = set(changes) - set(PARAM_FIELDS)
-        if unknown:
-            raise ValueError(f"unknown SegwayParams field(s): {sorted(unknown)}")
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
 
     def as_tuple(self) -> ParamsTuple:
         return ParamsTuple(*dataclasses.astuple(self))

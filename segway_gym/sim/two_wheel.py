@@ -44,15 +44,14 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from segway_gym.sim import physics
-from segway_gym.sim.params import PARAM_LIMITS, SegwayParams
-from segway_gym.sim.validation import number
+from segway_gym.sim.params import MachineParams, SegwayParams
 
 STATE_NAMES = ("x", "y", "heading", "pitch", "speed", "yaw_rate", "pitch_rate")
 """The state's components, in order (m, m, rad, rad, m/s, rad/s, rad/s)."""
 
 
 @dataclass(frozen=True, slots=True)
-class TwoWheelParams:
+class TwoWheelParams(MachineParams):
     """Physical parameters of the two-wheeled Segway (``docs/physics.md``, "The two-wheeled Segway").
 
     The defaults are the planar model's default machine (:class:`SegwayParams`) split over two wheels and
@@ -95,21 +94,6 @@ class TwoWheelParams:
     max_torque: float = 100.0
     """N·m: each motor's limit; an action of ±1 applies it (two of them make the planar model's 200)."""
 
-    def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = number(f"TwoWheelParams.{field.name}", getattr(self, field.name), *PARAM_LIMITS)
-            object.__setattr__(self, field.name, value)
-
-    def replace(self, **changes: float) -> TwoWheelParams:
-        """A copy with some fields changed (validated like the constructor)."""
-        unknown = set(changes) - set(TWO_WHEEL_FIELDS)
-        if unknown:
-            raise ValueError(f"unknown TwoWheelParams field(s): {sorted(unknown)}")
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
     def planar(self) -> SegwayParams:
         """The planar machine that this one is when it does not turn: one wheel of both wheels' mass and axle
         inertia, a body of length 2h with the pitch inertia, one motor of both motors' limit."""
@@ -120,6 +104,7 @@ class TwoWheelParams:
 
 
 TWO_WHEEL_FIELDS = tuple(field.name for field in dataclasses.fields(TwoWheelParams))
+"""The field names of :class:`TwoWheelParams`, in order."""
 
 
 class TwoWheelModel(NamedTuple):
