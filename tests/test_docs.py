@@ -54,15 +54,17 @@ def test_every_link_of_the_readme_into_the_repository_exists():
 def test_each_registered_id_gets_a_page_of_its_own_manual(generator):
     import segway_gym
 
-    for env_id in segway_gym.ENV_IDS:
+    for env_id in segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS:
         page = generator.env_page(env_id)
         assert page.startswith(f"# {env_id}\n")
         for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
                         "Episode End", "Arguments", "Version History"):
             assert f"\n### {section}\n" in page, (env_id, section)  # the manual's sections, one level down
-        for key in segway_gym.envs.registration.ENV_DEFAULTS[env_id]:
+        registration = segway_gym.envs.registration
+        for key in {**registration.ENV_DEFAULTS, **registration.TWO_WHEEL_DEFAULTS}[env_id]:
             assert f"| `{key}` |" in page
     assert "(5,)" in generator.env_page("SegwayRobust-v0")  # its own spaces, not Segway-v0's
+    assert "(14,)" in generator.env_page("SegwayPath-v0") and "TwoWheelEnv" in generator.env_page("SegwayTurn-v0")
 
 
 def test_a_manual_becomes_myst(generator):

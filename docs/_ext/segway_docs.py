@@ -1,8 +1,9 @@
 """The Sphinx extension of segway-gym's docs: a page per registered env, generated from the code at each build.
 
 As Gymnasium generates its env pages from the envs' docstrings, this writes
-``envs/<id>.md`` for every id of ``segway_gym.ENV_IDS``: a frame rendered by
-the env itself (LQR riding it for 1.5 s), what the id adds to ``Segway-v0``,
+``envs/<id>.md`` for every id of ``segway_gym.ENV_IDS`` and
+``segway_gym.TWO_WHEEL_ENV_IDS``: a frame rendered by the env itself (LQR riding
+it for 1.5 s), what the id adds to its class's defaults,
 its spaces and episode length, and the manual, which is the docstring of the
 env class the id is registered with (turned from its reStructuredText roles and
 doctest lines into MyST). ``envs/index.md`` lists them. The generated files are
@@ -71,9 +72,12 @@ def render_frame(env_id: str, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     from segway_gym.control.controllers import lqr
+    from segway_gym.control.two_wheel_control import TwoWheelLQR
+    from segway_gym.envs.two_wheel_task import TwoWheelTask
 
     env = gym.make(env_id, render_mode="rgb_array")
-    policy = lqr(env.unwrapped.task)
+    task = env.unwrapped.task
+    policy = TwoWheelLQR(task) if isinstance(task, TwoWheelTask) else lqr(task)
     obs, _ = env.reset(seed=0)
     for _ in range(FRAME_STEPS):
         obs, _, terminated, truncated, _ = env.step(policy(obs))
@@ -100,13 +104,14 @@ def space(box) -> str:
 def env_page(env_id: str) -> str:
     import gymnasium as gym
 
-    from segway_gym.envs.registration import ENV_DEFAULTS, ENV_SUMMARIES
+    from segway_gym.envs.registration import DEFAULT_ENV_ID, ENV_DEFAULTS, ENV_SUMMARIES, TWO_WHEEL_DEFAULTS
 
     spec = gym.spec(env_id)
     env = gym.make(env_id)
     dt = env.unwrapped.dt
     cls = manual_class(env_id)
-    added = ENV_DEFAULTS[env_id]
+    added = {**ENV_DEFAULTS, **TWO_WHEEL_DEFAULTS}[env_id]
+    base = f"`{DEFAULT_ENV_ID}`'s arguments" if env_id in ENV_DEFAULTS else f"`{cls.__qualname__}`'s defaults"
     rows = [
         ("Make", f'`gym.make("{env_id}")`'),
         ("Batched", f'`gym.make_vec("{env_id}", num_envs=N, vectorization_mode="vector_entry_point")`'),
@@ -121,7 +126,7 @@ def env_page(env_id: str) -> str:
              f"![{env_id}, LQR riding it](../_static/envs/{slug(env_id)}.png)", "",
              "| | |", "|---|---|", *(f"| {name} | {value} |" for name, value in rows), ""]
     if added:
-        lines += [f"What `{env_id}` adds to `Segway-v0`'s arguments (any of them can be changed in `gym.make`):", "",
+        lines += [f"What `{env_id}` adds to {base} (any of them can be changed in `gym.make`):", "",
                   "| argument | value |", "|---|---|", *(f"| `{key}` | `{json.dumps(value)}` |"
                                                       for key, value in added.items()), ""]
     else:
@@ -144,10 +149,11 @@ def generate(app=None) -> None:
              "Every registered id, a page each. Importing `segway_gym` registers them; "
              '`gym.make("segway_gym:ID")` works without the import.', "",
              "| id | what it is |", "|---|---|"]
-    index += [f"| [{env_id}]({slug(env_id)}.md) | {ENV_SUMMARIES[env_id]} |" for env_id in segway_gym.ENV_IDS]
-    index += ["", "```{toctree}", ":hidden:", "", *(slug(env_id) for env_id in segway_gym.ENV_IDS), "```", ""]
+    ids = segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS
+    index += [f"| [{env_id}]({slug(env_id)}.md) | {ENV_SUMMARIES[env_id]} |" for env_id in ids]
+    index += ["", "```{toctree}", ":hidden:", "", *(slug(env_id) for env_id in ids), "```", ""]
     _write(ENV_DIR / "index.md", "\n".join(index))
-    for env_id in segway_gym.ENV_IDS:
+    for env_id in ids:
         _write(ENV_DIR / f"{slug(env_id)}.md", env_page(env_id))
         frame = FRAME_DIR / f"{slug(env_id)}.png"
         render_frame(env_id, frame)

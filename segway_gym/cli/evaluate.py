@@ -18,6 +18,8 @@ folder, or whose run kept its VecNormalize statistics as a pickle only, needs it
 exported policies never hold any.
 
 --env picks the registered env (default: the models' own run, else Segway-v0);
+the two-wheeled SegwayTurn-v0 and SegwayPath-v0 take the baselines lqr and zero
+(writing results.json, results.md and floor.png, the tracks on the floor);
 --env-kwargs go on top of its arguments. With --out DIR it writes results.json,
 results.csv, results.md and the plots trajectories.png, returns.png and
 region_of_attraction.png (and with --video, one GIF per policy).
@@ -76,8 +78,11 @@ def evaluate(args) -> dict:
     """What the command does: the table (or the suite's) of the POLICY arguments, and the files in --out."""
     from segway_gym import policies
     from segway_gym.control import benchmark, evaluation, reports
+    from segway_gym.envs.registration import TWO_WHEEL_ENV_IDS
     from segway_gym.rl.hyperparams import parse_overrides
 
+    if args.env in TWO_WHEEL_ENV_IDS:
+        return evaluate_two_wheel(args, parse_overrides(args.env_kwargs, "--env-kwargs"))
     resolved = policies.resolve(args.policies, parse_overrides(args.env_kwargs, "--env-kwargs"), args.algo,
                                 args.seed, args.env, args.trust_pickle)
     if args.suite:
@@ -101,6 +106,30 @@ def evaluate(args) -> dict:
             start = evaluation.start_states(resolved.env_kwargs, args.episodes, args.seed)[0]
             benchmark.write_videos(resolved.policies, resolved.env_kwargs, start, args.out)
         print(f"wrote {', '.join(sorted(p.name for p in args.out.iterdir() if p.is_file()))} to {args.out}/")
+    return results
+
+
+def evaluate_two_wheel(args, overrides: dict) -> dict:
+    """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines, on the same episodes."""
+    from segway_gym.control import two_wheel_evaluation
+    from segway_gym.control.two_wheel_control import TWO_WHEEL_BASELINES, two_wheel_baseline
+    from segway_gym.envs.registration import env_kwargs
+
+    if args.suite:
+        raise ValueError(f"--suite robust serves the planar envs; {args.env} has no robust models yet")
+    unknown = [spec for spec in args.policies if spec not in TWO_WHEEL_BASELINES]
+    if unknown:
+        raise PolicyError(f"{args.env} is evaluated with the baselines {', '.join(TWO_WHEEL_BASELINES)} (trained "
+                          f"agents and exports of it are not supported yet), got {', '.join(map(repr, unknown))}")
+    kwargs = env_kwargs(args.env, overrides)
+    chosen = {name: two_wheel_baseline(name, kwargs) for name in dict.fromkeys(args.policies)}
+    results, rollouts = two_wheel_evaluation.evaluate(chosen, args.env, kwargs, args.episodes, args.seed)
+    two_wheel_evaluation.print_table(results)
+    if args.out is not None:
+        written = two_wheel_evaluation.write(results, rollouts, args.out, plot=not args.no_plots)
+        if args.video:
+            written += two_wheel_evaluation.write_videos(chosen, args.env, kwargs, args.seed, args.out)
+        print(f"wrote {', '.join(written)} to {args.out}/")
     return results
 
 

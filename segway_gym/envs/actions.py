@@ -42,15 +42,34 @@ def validate_single(action) -> float:
     return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
 
 
-def validate_batch(actions, num_envs: int) -> np.ndarray:
-    """A batch of actions as a fresh float64 array (num_envs,), clipped to [-1, 1]; ValueError otherwise."""
+def validate_vector(action, size: int) -> tuple[float, ...]:
+    """An action of ``size`` motors as floats, each clipped to [-1, 1]; ValueError if it is not ``size`` finite
+    numbers (the rule of :func:`validate_single`, one value per motor)."""
+    if type(action) is np.ndarray and action.shape == (size,) and action.dtype.char in "fd":
+        values = action.tolist()  # Python floats, without the numpy scalars that indexing builds
+    else:
+        array = _as_numbers(action, "action", f"({size},)")
+        if array.shape != (size,):
+            raise ValueError(f"action must have shape ({size},), got shape {array.shape}")
+        values = array.tolist()
+    if not all(map(math.isfinite, values)):
+        raise ValueError(f"action must be finite, got {action!r}")
+    return tuple(-1.0 if value < -1.0 else (1.0 if value > 1.0 else value) for value in values)
+
+
+def validate_batch(actions, num_envs: int, size: int = 1) -> np.ndarray:
+    """A batch of actions as a fresh float64 array clipped to [-1, 1]: (num_envs,) for one motor (``size`` 1),
+    (num_envs, size) otherwise; ValueError if it is not that."""
     if type(actions) is not np.ndarray or actions.dtype.kind not in _NUMERIC_KINDS:
-        actions = _as_numbers(actions, "actions", f"({num_envs}, 1)")
-    if actions.shape not in ((num_envs, 1), (num_envs,)):
-        raise ValueError(f"actions must have shape ({num_envs}, 1) or ({num_envs},), got {actions.shape}")
-    a = actions.astype(np.float64).reshape(num_envs)  # a copy: clipped in place below
+        actions = _as_numbers(actions, "actions", f"({num_envs}, {size})")
+    allowed = ((num_envs, 1), (num_envs,)) if size == 1 else ((num_envs, size),)
+    if actions.shape not in allowed:
+        shapes = f"({num_envs}, 1) or ({num_envs},)" if size == 1 else f"({num_envs}, {size})"
+        raise ValueError(f"actions must have shape {shapes}, got {actions.shape}")
+    a = actions.astype(np.float64).reshape((num_envs,) if size == 1 else (num_envs, size))  # a copy: clipped below
     finite = np.isfinite(a)
     if not finite.all():  # (a sum would be one pass too, but it overflows for valid actions near 1e308)
-        raise ValueError(f"actions must be finite; envs {np.flatnonzero(~finite)[:10].tolist()} got NaN or inf")
+        bad = np.flatnonzero(~finite.reshape(num_envs, -1).all(axis=1))
+        raise ValueError(f"actions must be finite; envs {bad[:10].tolist()} got NaN or inf")
     np.maximum(a, -1.0, out=a)  # two in-place ufuncs: half the cost of np.clip on a batch
     return np.minimum(a, 1.0, out=a)

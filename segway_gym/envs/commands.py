@@ -18,6 +18,7 @@ functions here serve floats and numpy arrays.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -119,7 +120,10 @@ def cost_references(kind: str | None, command):
 
 def level_at(step, starts, levels):
     """The level in force at ``step`` of the schedule ``(starts, levels)``, (segments,) for one episode
-    or (segments, N) with ``step`` (N,) for a batch."""
+    or (segments, N) with ``step`` (N,) for a batch. One episode's schedule may also be two lists (a
+    bisection then finds the segment, a tenth of numpy's time on a few levels)."""
+    if isinstance(starts, list):
+        return levels[bisect.bisect_right(starts, step) - 1]
     segment = (np.asarray(starts) <= step).sum(axis=0) - 1
     if np.ndim(levels) == 1:
         return float(levels[segment])

@@ -64,6 +64,19 @@ ENV_DEFAULTS = {DEFAULT_ENV_ID: {}, "SegwayRobust-v0": ROBUST_DEFAULTS, "SegwayV
 """Each registered env id and the keyword arguments it adds to ``Segway-v0``."""
 
 ENV_IDS = tuple(ENV_DEFAULTS)
+"""The planar env ids: one wheel, one motor, on a track (what training, evaluation and the baselines serve)."""
+
+PATH_DEFAULTS = {
+    "goal": "path",
+    # Starts up to 0.2 m off the path and 0.1 rad off its heading, so that every episode begins by joining it.
+    "reset_noise": [0.0, 0.2, 0.1, 0.1, 0.1, 0.1, 0.1],
+}
+"""The keyword arguments of ``SegwayPath-v0``: follow a path on the floor."""
+
+TWO_WHEEL_DEFAULTS = {"SegwayTurn-v0": {"goal": "ride"}, "SegwayPath-v0": PATH_DEFAULTS}
+"""Each two-wheeled env id (:class:`~segway_gym.envs.TwoWheelEnv`) and its keyword arguments."""
+
+TWO_WHEEL_ENV_IDS = tuple(TWO_WHEEL_DEFAULTS)
 
 ENV_SUMMARIES = {
     DEFAULT_ENV_ID: "the perfect machine: known parameters, exact state, instant torque; balance at the origin",
@@ -71,6 +84,8 @@ ENV_SUMMARIES = {
                        "noisy motor, pushes",
     "SegwayVelocity-v0": "ride it: reach and hold the wheel speed a rider asks for, which changes every 2-4 s",
     "SegwayGoto-v0": "go to a target on the track and stop there",
+    "SegwayTurn-v0": "two wheels, two motors, on a floor: ride at the speed and yaw rate a rider asks for",
+    "SegwayPath-v0": "two wheels, two motors, on a floor: follow a smooth path drawn for each episode",
 }
 """One line on what each registered id is: the docs' env pages, the README's table, ``segway-gym envs``."""
 
@@ -83,10 +98,16 @@ def register_envs() -> None:
     for env_id, kwargs in ENV_DEFAULTS.items():
         if env_id not in registry:
             register(id=env_id, kwargs=dict(kwargs), **entry)
+    entry = {"entry_point": "segway_gym.envs.two_wheel:TwoWheelEnv",
+             "vector_entry_point": "segway_gym.envs.two_wheel_vector:TwoWheelVectorEnv",
+             "max_episode_steps": MAX_EPISODE_STEPS}
+    for env_id, kwargs in TWO_WHEEL_DEFAULTS.items():
+        if env_id not in registry:
+            register(id=env_id, kwargs=dict(kwargs), **entry)
 
 
 def env_kwargs(env_id: str, overrides: dict | None = None) -> dict:
     """The keyword arguments of a registered Segway env id, with ``overrides`` on top."""
-    if env_id not in ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}: use one of {', '.join(ENV_IDS)}")
+    if env_id not in ENV_IDS + TWO_WHEEL_ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}: use one of {', '.join(ENV_IDS + TWO_WHEEL_ENV_IDS)}")
     return {**registry[env_id].kwargs, **(overrides or {})}

@@ -95,15 +95,17 @@ ParamsTuple.__doc__ = """The fields of :class:`SegwayParams` as a plain named tu
 access on, and, with arrays as its items, one machine per env of a batch."""
 
 
-def as_params(params) -> SegwayParams:
-    """``params`` as :class:`SegwayParams`: None gives the default machine, a dict is validated field by field."""
+def as_params(params, kind: type = SegwayParams):
+    """``params`` as the machine class ``kind`` (:class:`SegwayParams` or another :class:`MachineParams`): None
+    gives the default machine, a dict is validated field by field."""
     if params is None:
-        return SegwayParams()
-    if isinstance(params, SegwayParams):
+        return kind()
+    if isinstance(params, kind):
         return params
     if isinstance(params, dict):
-        unknown = set(params) - set(PARAM_FIELDS)
+        fields = tuple(field.name for field in dataclasses.fields(kind))
+        unknown = set(params) - set(fields)
         if unknown:
-            raise ValueError(f"params: unknown SegwayParams field(s) {sorted(unknown)}; fields are {PARAM_FIELDS}")
-        return SegwayParams(**params)
-    raise ValueError(f"params must be a SegwayParams or a dict of its fields, got {params!r}")
+            raise ValueError(f"params: unknown {kind.__name__} field(s) {sorted(unknown)}; fields are {fields}")
+        return kind(**params)
+    raise ValueError(f"params must be a {kind.__name__} or a dict of its fields, got {params!r}")

@@ -1,0 +1,183 @@
+"""Paths on the floor for the two-wheeled Segway to follow: drawn from the seed, and the errors to them.
+
+A path is a smooth curve through the origin, starting along the floor's x axis,
+whose curvature is a sum of sines of its arc length s::
+
+    κ(s) = max_curvature · Σ_j w_j·sin(2π·s/λ_j + θ_j) / Σ_j w_j
+
+with weights w_j uniform in (0, 1], wavelengths λ_j uniform in
+``path_wavelength`` and phases θ_j uniform in [0, 2π): a road of bends and
+straights, never tighter than a radius of 1/max_curvature. Each episode draws
+its own (3 uniforms per sine), and the path is kept as points every
+``path_spacing`` metres, enough for the whole episode at three times the path
+speed.
+
+The machine's errors to the path are measured at the path point nearest to
+the axle's midpoint, searched in a window around the last one that covers a
+step at :data:`MAX_SPEED` (a path may come back near itself, and the window
+keeps the nearest point moving along it; at a reset the whole path is
+searched): the cross-track error (the signed distance from the path's tangent
+there, positive with the machine to the path's left), the heading error (the
+machine's heading minus the path's, wrapped to [-π, π)), the arc length
+reached, and the points ``lookahead`` metres further along the path, in the
+machine's own frame (forward, left).
+
+The functions take batches, arrays with one row per env, except
+:func:`follow`, the single env's search and errors on one path with Python
+floats; both measure with the one formula of :func:`in_frame`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from segway_gym.sim.validation import interval, numbers, positive
+
+SINES = 3
+"""Sines summed in a path's curvature."""
+
+MAX_SPEED = 5.0
+"""m/s: the fastest the nearest path point is assumed to move along the path (more than twice any command):
+what the search window of one step must cover."""
+
+
+def wrap_angle(angle):
+    """``angle`` (rad) wrapped to [-π, π)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class PathModel:
+    """The paths of the path-following task (see the module docstring)."""
+
+    path_speed: float = 1.0
+    """m/s: the speed to keep along the path."""
+    max_curvature: float = 0.4
+    """1/m: the tightest bend (a 2.5 m radius: 0.4 rad/s of yaw at 1 m/s)."""
+    path_wavelength: tuple[float, float] = (4.0, 16.0)
+    """m: [low, high] of the sines' wavelengths along the path."""
+    path_spacing: float = 0.1
+    """m between the points the path is kept as."""
+    path_limit: float = 1.0
+    """m: a cross-track error beyond it ends the episode (the machine has left the path)."""
+    lookahead: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0)
+    """m along the path beyond the nearest point: the points the observation shows."""
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "path_speed", positive("path_speed", self.path_speed, 10.0, "m/s"))
+        set_(self, "max_curvature", positive("max_curvature", self.max_curvature, 10.0, "1/m"))
+        set_(self, "path_wavelength", interval("path_wavelength", self.path_wavelength, 0.1, 1e4, "m"))
+        if self.path_wavelength[0] <= 0.0:
+            raise ValueError(f"path_wavelength must be positive, got {self.path_wavelength!r}")
+        set_(self, "path_spacing", positive("path_spacing", self.path_spacing, 1.0, "m"))
+        set_(self, "path_limit", positive("path_limit", self.path_limit, 100.0, "m"))
+        count = len(self.lookahead) if isinstance(self.lookahead, (list, tuple, np.ndarray)) else 0
+        if not 1 <= count <= 16:
+            raise ValueError(f"lookahead must be 1 to 16 distances (m), got {self.lookahead!r}")
+        set_(self, "lookahead", numbers("lookahead", self.lookahead, count, 0.0, 100.0, broadcast=False, unit="m"))
+
+    draws = 3 * SINES
+    """Uniform draws per path: a weight, a wavelength and a phase per sine."""
+
+    def window(self, dt: float) -> tuple[int, int]:
+        """The path points searched for the nearest one after a step of ``dt`` s, from and to the last nearest
+        one: a step at :data:`MAX_SPEED` either way, twice over, and two points more."""
+        reach = int(math.ceil(2.0 * MAX_SPEED * dt / self.path_spacing)) + 2
+        return -reach, reach + 1
+
+    def points(self, duration: float) -> int:
+        """How many points a path of an episode of ``duration`` s keeps: three times the path speed's
+        distance and the farthest lookahead."""
+        length = 3.0 * self.path_speed * duration + max(self.lookahead)
+        return int(math.ceil(length / self.path_spacing)) + 1
+
+    def from_uniforms(self, uniforms: np.ndarray, duration: float) -> np.ndarray:
+        """The paths of ``count`` episodes from (count, :attr:`draws`) uniforms: (count, points, 3) of the
+        floor's x, y (m) and the path's heading (rad) at each point."""
+        count = len(uniforms)
+        weights = 1.0 - uniforms[:, 0:SINES]  # in (0, 1]
+        low, high = self.path_wavelength
+        wavelengths = low + (high - low) * uniforms[:, SINES:2 * SINES]
+        phases = 2.0 * math.pi * uniforms[:, 2 * SINES:3 * SINES]
+        s = self.path_spacing * np.arange(self.points(duration))
+        angles = 2.0 * math.pi * s[None, :, None] / wavelengths[:, None, :] + phases[:, None, :]
+        curvature = self.max_curvature * (np.sin(angles) * weights[:, None, :]).sum(axis=2) / weights.sum(
+            axis=1, keepdims=True)
+        # The heading by the trapezoid rule, the points along each chord at its middle heading: exact for
+        # piecewise-constant curvature, and within spacing² of the curve otherwise.
+        heading = np.zeros_like(curvature)
+        np.cumsum(0.5 * self.path_spacing * (curvature[:, 1:] + curvature[:, :-1]), axis=1, out=heading[:, 1:])
+        middle = 0.5 * (heading[:, 1:] + heading[:, :-1])
+        path = np.zeros((count, len(s), 3))
+        np.cumsum(self.path_spacing * np.cos(middle), axis=1, out=path[:, 1:, 0])
+        np.cumsum(self.path_spacing * np.sin(middle), axis=1, out=path[:, 1:, 1])
+        path[:, :, 2] = heading
+        return path
+
+    @property
+    def lookahead_steps(self) -> np.ndarray:
+        """The lookahead distances in path points."""
+        return np.round(np.asarray(self.lookahead) / self.path_spacing).astype(np.int64)
+
+    def env_kwargs(self) -> dict:
+        return {"path_speed": self.path_speed, "max_curvature": self.max_curvature,
+                "path_wavelength": list(self.path_wavelength), "path_spacing": self.path_spacing,
+                "path_limit": self.path_limit, "lookahead": list(self.lookahead)}
+
+
+def in_frame(dx, dy, heading, cos, sin):
+    """``(forward, left)``: the floor vector (dx, dy) in the frame of a ``heading`` (rad); floats with ``math``'s
+    cos and sin, arrays with numpy's. The one formula of every error: the cross-track error is the machine's
+    offset from the path point to the left of the path's heading, the progress the part along it, the
+    lookahead points the path ahead seen along the machine's heading."""
+    c, s = cos(heading), sin(heading)
+    return dx * c + dy * s, dy * c - dx * s
+
+
+def nearest(paths: np.ndarray, index: np.ndarray, x, y, window: tuple[int, int]) -> np.ndarray:
+    """The index of each env's path point nearest to (x, y), among ``index + range(*window)`` (clipped to the
+    path; :meth:`PathModel.window`)."""
+    count, points = paths.shape[:2]
+    window = np.clip(index[:, None] + np.arange(*window)[None, :], 0, points - 1)
+    rows = np.arange(count)[:, None]
+    dx = paths[rows, window, 0] - np.reshape(x, (count, 1))
+    dy = paths[rows, window, 1] - np.reshape(y, (count, 1))
+    return window[np.arange(count), np.argmin(dx * dx + dy * dy, axis=1)]
+
+
+def errors(paths: np.ndarray, index: np.ndarray, x, y, heading, model: PathModel):
+    """``(cross_track, heading_error, progress, ahead)`` of each env at the path point ``index`` (its nearest):
+    m, rad, m along the path (to the foot of the perpendicular), and (count, 2·len(lookahead)) of the
+    lookahead points' (forward, left) in the machine's frame (m)."""
+    count, points = paths.shape[:2]
+    rows = np.arange(count)
+    x, y, heading = (np.reshape(np.asarray(v, dtype=np.float64), count) for v in (x, y, heading))
+    point = paths[rows, index]
+    along, cross_track = in_frame(x - point[:, 0], y - point[:, 1], point[:, 2], np.cos, np.sin)
+    ahead_index = np.minimum(index[:, None] + model.lookahead_steps[None, :], points - 1)
+    ahead = np.empty((count, 2 * len(model.lookahead)))
+    ahead[:, 0::2], ahead[:, 1::2] = in_frame(paths[rows[:, None], ahead_index, 0] - x[:, None],
+                                              paths[rows[:, None], ahead_index, 1] - y[:, None],
+                                              heading[:, None], np.cos, np.sin)
+    return cross_track, wrap_angle(heading - point[:, 2]), index * model.path_spacing + along, ahead
+
+
+def follow(path: np.ndarray, index: int, x: float, y: float, heading: float, window: tuple[int, int],
+           model: PathModel):
+    """One env's :func:`nearest` and :func:`errors` on its path (points, 3) with Python floats, for the single
+    env: ``(index, cross_track, heading_error, progress, ahead)``, ``ahead`` a list of (forward, left) pairs.
+    The same search and the same :func:`in_frame` as the batch's, without numpy's per-call cost on one env."""
+    low, high = max(index + window[0], 0), min(index + window[1], len(path))
+    window = path[low:high]
+    dx, dy = window[:, 0] - x, window[:, 1] - y
+    index = low + int(np.argmin(dx * dx + dy * dy))
+    px, py, path_heading = path[index].tolist()
+    along, cross_track = in_frame(x - px, y - py, path_heading, math.cos, math.sin)
+    ahead = []
+    for point in path[np.minimum(index + model.lookahead_steps, len(path) - 1), :2].tolist():
+        ahead += in_frame(point[0] - x, point[1] - y, heading, math.cos, math.sin)
+    return index, cross_track, wrap_angle(heading - path_heading), index * model.path_spacing + along, ahead

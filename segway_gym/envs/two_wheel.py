@@ -1,0 +1,340 @@
+"""SegwayTurn-v0 and SegwayPath-v0: the two-wheeled Segway on a floor, ridden on commands or along a path."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.error import ResetNeeded
+
+from segway_gym.envs import commands, paths
+from segway_gym.envs.actions import validate_vector
+from segway_gym.envs.step import in_bounds
+from segway_gym.envs.task import OBSERVATION_BOUND, check_options, check_render_mode, warn_diverged
+from segway_gym.envs.two_wheel_step import actuate, outcome, step_info
+from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
+from segway_gym.sim import two_wheel
+from segway_gym.sim.two_wheel import TwoWheelParams
+
+TRAIL_LENGTH = 2000
+"""Floor positions the rendering keeps of the machine's trail (20 s at the default dt)."""
+
+
+class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
+    """
+    ## Description
+
+    The Segway as it is built: a body (chassis and rider) on an axle with a wheel
+    at each end, a motor between the body and each wheel, on a level floor. Both
+    wheels roll without slipping, so the machine moves only along its heading,
+    and it turns by the difference of its wheel torques. The physics is the
+    two-wheeled model of the project's physics page (``docs/physics.md``, "The
+    two-wheeled Segway"), derived by Kane's method and integrated with classic
+    RK4 (:mod:`segway_gym.sim.two_wheel`); with equal torques and no yaw rate it
+    is Segway-v0's planar model exactly. The model keeps both wheels on the floor
+    (it does not roll over): a real machine would lift its inner wheel beyond a
+    lateral acceleration of g·d/(2h), about 3.2 m/s² on the default machine,
+    twice what the commands below ask for.
+
+    Two tasks ride it (``goal``):
+
+    * ``SegwayTurn-v0`` (``goal="ride"``): a rider asks for a forward speed v_cmd
+      (uniform in ±1.5 m/s) and a yaw rate ψ̇_cmd (uniform in ±1 rad/s), as the
+      lean and the handlebar give them; each changes every 2-4 s, apart from
+      the other. Reach them and hold them, upright.
+    * ``SegwayPath-v0`` (``goal="path"``): follow a path on the floor, a smooth
+      road of bends (radius at least 2.5 m) drawn from the seed for each episode
+      (:mod:`segway_gym.envs.paths`), at 1 m/s, staying on it and upright.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``: the left and the right wheel's torque, each as
+    a fraction of its motor's ``params.max_torque`` (τ = a × max_torque, N·m).
+    Positive torque drives its wheel forward and pushes the body back. Equal
+    actions drive straight; a larger right torque turns left (counter-clockwise,
+    ψ̇ > 0). Actions outside [-1, 1] are clipped; NaN, inf, strings and booleans
+    raise ``ValueError`` and leave the state untouched.
+
+    ## Observation Space
+
+    ``Box(float32)``: what the machine measures (an IMU and the wheel encoders),
+    then what the task needs.
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | 0 | body pitch φ from the upright (+ leans forward) | -float32 max | float32 max | rad |
+    | 1 | pitch rate φ̇ | -float32 max | float32 max | rad/s |
+    | 2 | forward speed v of the axle's midpoint | -float32 max | float32 max | m/s |
+    | 3 | yaw rate ψ̇ (+ counter-clockwise seen from above) | -float32 max | float32 max | rad/s |
+
+    Riding (6 columns): then the commands in force for the next step.
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | 4 | commanded speed v_cmd | speed_range[0] | speed_range[1] | m/s |
+    | 5 | commanded yaw rate ψ̇_cmd | yaw_rate_range[0] | yaw_rate_range[1] | rad/s |
+
+    Path (6 + 2 × len(lookahead) columns, 14 by default): then the errors to the
+    path at its nearest point, and the path ahead in the machine's own frame.
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | 4 | cross-track error (+ the machine is left of the path) | -float32 max | float32 max | m |
+    | 5 | heading error, the machine's heading minus the path's | -π | π | rad |
+    | 6 + 2k | the path point ``lookahead[k]`` m further on: how far ahead | -float32 max | float32 max | m |
+    | 7 + 2k | the same point: how far to the left | -float32 max | float32 max | m |
+
+    ## Rewards
+
+    ``reward = alive_bonus - min(cost, max_cost)``, the planar tasks' shape, with
+    the quadratic cost ``tilt_weight·φ² + tilt_rate_weight·φ̇² + speed_weight·(v - v_ref)²
+    + yaw_rate_weight·(ψ̇ - ψ̇_cmd)² + cross_track_weight·e² + heading_weight·e_ψ²
+    + torque_weight·(a_L² + a_R²)/2`` on the true state after the step: v_ref is
+    the command (riding) or ``path_speed`` (path); the yaw-rate term counts when
+    riding, the cross-track error e and heading error e_ψ on a path. With the
+    defaults every step's reward lies in [0, 1].
+
+    ``info`` holds the seven cost terms (``cost_tilt``, ``cost_tilt_rate``,
+    ``cost_speed``, ``cost_yaw_rate``, ``cost_cross_track``, ``cost_heading``,
+    ``cost_torque``), their sum ``cost``, the wheels' torques ``left_torque``
+    and ``right_torque`` (N·m) and the mechanical ``energy`` (J); riding,
+    ``speed_command`` and ``yaw_rate_command``, the commands the step was scored
+    against; on a path, ``progress``, the metres along the path reached.
+
+    ## Starting State
+
+    The machine starts at the floor's origin heading along +x, with each state
+    component (x, y, ψ, φ, v, ψ̇, φ̇) uniform in ±reset_noise (riding: ±0.1 on
+    the last four; on a path also ±0.2 m of y, off the path, and ±0.1 rad of
+    heading), drawn through ``self.np_random`` as are the commands and the path.
+    ``reset(options={"state": [x, y, heading, pitch, speed, yaw_rate, pitch_rate]})``
+    starts from an exact state instead.
+
+    ## Episode End
+
+    * Termination: |φ| > tilt_limit (the body falls; default 0.5 rad), or on a
+      path |e| > path_limit (it has left the path; default 1 m), on the true state.
+    * Truncation: ``gym.make`` adds ``TimeLimit`` at 1000 steps (10 s at the default dt).
+
+    ## Arguments
+
+    >>> import gymnasium as gym
+    >>> import segway_gym
+    >>> env = gym.make("SegwayPath-v0", path_speed=1.5)
+    >>> env.observation_space.shape, env.action_space.shape
+    ((14,), (2,))
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step([0.1, 0.1])
+    >>> 0.0 <= reward <= 1.0 and not terminated
+    True
+
+    The task (:class:`~segway_gym.envs.two_wheel_task.TwoWheelTask` holds the defaults):
+
+    * ``goal``: ``"ride"`` or ``"path"``.
+    * ``params``: :class:`~segway_gym.sim.two_wheel.TwoWheelParams` or a dict of
+      its fields (default: the planar default machine on two wheels 0.53 m apart).
+    * ``dt`` (s, default 0.01), ``substeps`` (RK4 steps per step, default 1).
+    * ``tilt_limit``: rad, |φ| beyond it terminates (default 0.5; at most π/2).
+    * ``reset_noise``: one bound or seven (m, m, rad, rad, m/s, rad/s, rad/s).
+    * ``alive_bonus`` (1.0), ``tilt_weight`` (10.0), ``tilt_rate_weight`` (0.1),
+      ``speed_weight`` (1.0), ``yaw_rate_weight`` (0.5), ``cross_track_weight``
+      (1.0), ``heading_weight`` (0.5), ``torque_weight`` (0.1), ``max_cost``
+      (1.0): the reward (:class:`~segway_gym.envs.two_wheel_task.TwoWheelWeights`).
+    * Riding: ``speed_range`` (m/s, default [-1.5, 1.5]), ``yaw_rate_range``
+      (rad/s, [-1, 1]), ``command_hold`` (s, [2, 4]): each command's range and
+      how long it holds.
+    * Path (:class:`~segway_gym.envs.paths.PathModel`): ``path_speed`` (m/s, 1.0),
+      ``max_curvature`` (1/m, 0.4), ``path_wavelength`` (m, [4, 16]: of the bends),
+      ``path_spacing`` (m, 0.1: between the points kept), ``path_limit`` (m, 1.0),
+      ``lookahead`` (m, [0.5, 1, 2, 3]: the points observed).
+
+    And ``render_mode``: None, ``"human"`` or ``"rgb_array"``: a view of the floor
+    from above with the path and the machine's trail, beside a side view of its
+    pitch. Rendering needs ``pip install "segway-gym[render]"``.
+
+    Every argument is validated; a bad value raises ``ValueError`` naming it, an
+    unknown name ``TypeError``.
+
+    ## Version History
+
+    * v0: Initial version: the two-wheeled model of ``docs/physics.md``, the
+      perfect machine (no disturbance model yet).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+
+    def __init__(self, render_mode: str | None = None, **task_kwargs: Any):
+        self.task = task = TwoWheelTask.from_kwargs(**task_kwargs)
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
+        self.observation_space = task.observation_space()
+        self.action_space = task.action_space()
+        self._machine = two_wheel.model(task.params)
+        self._riding = task.goal == "ride"
+        self._state: tuple[float, ...] | None = None
+        self._torques = (0.0, 0.0)
+        self._schedules = None  # riding: the speed's and the yaw rate's (starts, levels)
+        self._references = (0.0, 0.0)  # riding: the commands in force for the next step
+        self._path: np.ndarray | None = None  # (points, 3)
+        self._index = 0  # the nearest path point
+        self._window = task.path.window(task.dt)  # where the next one is searched, about it
+        self._progress = 0.0
+        self._elapsed_steps = 0
+        self._warned_divergence = False
+        self._trail: deque = deque(maxlen=TRAIL_LENGTH)
+        self._renderer = None
+
+    # Read-only views -----------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray | None:
+        """float64 copy of the true ``[x, y, heading, pitch, speed, yaw_rate, pitch_rate]``."""
+        return None if self._state is None else np.array(self._state, dtype=np.float64)
+
+    @property
+    def params(self) -> TwoWheelParams:
+        return self.task.params
+
+    @property
+    def path(self) -> np.ndarray | None:
+        """The episode's path (points, 3): x, y (m) and heading (rad) every ``path_spacing`` m; None riding."""
+        return None if self._path is None else self._path.copy()
+
+    @property
+    def dt(self) -> float:
+        return self.task.dt
+
+    # Gymnasium API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = check_options(options, ("state",))
+        start = self.task.validate_start(options["state"])[None] if "state" in options else None
+        # The same draws, in the same order, as a batch of one (TwoWheelVectorEnv).
+        episode = self.task.sample_episodes(self.np_random, 1, start)
+        self._state = tuple(float(v) for v in episode.start[0])
+        if self._riding:
+            # As lists: commands.level_at bisects them, faster than numpy on one env's few levels.
+            self._schedules = tuple((schedule[0][:, 0].tolist(), schedule[1][:, 0].tolist())
+                                    for schedule in (episode.speed_command, episode.yaw_rate_command))
+            self._references = tuple(float(levels[0]) for _, levels in self._schedules)
+        else:
+            self._path = episode.path[0]
+            self._index, self._window = 0, (0, len(self._path))  # the first search: the whole path
+        self._torques = (0.0, 0.0)
+        self._elapsed_steps = 0
+        self._trail.clear()
+        errors, extra = self._errors(self._state)
+        self._window = self.task.path.window(self.task.dt)
+        earned = outcome(self._state, *errors, 0.0, 0.0, self.task.weights, self._machine, math.cos, min)
+        obs = self._observation(errors, extra, False)
+        info = self._info(earned, self._references)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if self._state is None:
+            raise ResetNeeded("Call reset() before step().")
+        left_action, right_action = validate_vector(action, 2)  # validates before anything changes
+        task = self.task
+        max_torque = task.params.max_torque
+        try:
+            state, left, right = actuate(self._state, left_action, right_action, max_torque, task.dt, task.substeps,
+                                         self._machine, math.sin, math.cos, min, max)
+        except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
+            with np.errstate(all="ignore"):
+                state, left, right = actuate(tuple(np.float64(v) for v in self._state), left_action, right_action,
+                                             max_torque, task.dt, task.substeps, self._machine, np.sin, np.cos,
+                                             min, max)
+            state = tuple(float(v) for v in state)
+        self._state, self._torques = state, (left, right)
+        self._elapsed_steps += 1
+        scored = self._references
+        errors, extra = self._errors(state)
+        try:
+            earned = outcome(state, *errors, left_action, right_action, task.weights, self._machine, math.cos, min)
+        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: NaN energy, as numpy gives
+            with np.errstate(all="ignore"):
+                earned = tuple(float(v) for v in outcome(state, *errors, left_action, right_action, task.weights,
+                                                         self._machine, np.cos, min))
+        terminated = bool(is_terminal(state[3], errors[2], task.tilt_limit, task.path_limit))
+        if self._riding:  # the commands of the next step, which the observation shows
+            self._references = tuple(commands.level_at(self._elapsed_steps, *schedule)
+                                     for schedule in self._schedules)
+        obs = self._observation(errors, extra, terminated)
+        info = self._info(earned, scored)
+        if terminated and not self._warned_divergence and not math.isfinite(earned[9]):
+            self._warned_divergence = True
+            warn_diverged()
+        if self.render_mode is not None:
+            self._trail.append(state[:2])
+            if self.render_mode == "human":
+                self.render()
+        return obs, earned[8], terminated, False, info
+
+    # The task ------------------------------------------------------------------------
+    def _errors(self, state):
+        """``((speed error, yaw-rate error, cross-track, heading error), lookahead points)`` of ``state``."""
+        if self._riding:
+            return (state[4] - self._references[0], state[5] - self._references[1], 0.0, 0.0), ()
+        try:
+            self._index, cross, heading, self._progress, ahead = paths.follow(
+                self._path, self._index, *state[:3], self._window, self.task.path)
+        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: the batch's NaN errors
+            with np.errstate(all="ignore"):
+                cross, heading, progress, ahead = paths.errors(self._path[None], np.array([self._index]),
+                                                               *state[:3], self.task.path)
+            cross, heading, self._progress, ahead = float(cross[0]), float(heading[0]), float(progress[0]), ahead[0]
+        return (state[4] - self.task.path.path_speed, 0.0, cross, heading), ahead
+
+    def _observation(self, errors, extra, terminated: bool) -> np.ndarray:
+        state = self._state
+        sensors = [state[3], state[6], state[4], state[5]]
+        shown = list(self._references) if self._riding else [errors[2], errors[3], *extra]
+        values = sensors + shown
+        if terminated:
+            values = [in_bounds(float(v), OBSERVATION_BOUND) for v in values]
+            if not self._riding:
+                values[5] = in_bounds(values[5], math.pi)
+        return np.array(values, dtype=np.float32)
+
+    def _info(self, earned, scored) -> dict[str, float]:
+        info = step_info(earned, *self._torques)
+        if self._riding:
+            info["speed_command"], info["yaw_rate_command"] = scored
+        else:
+            info["progress"] = self._progress
+        return info
+
+    # Rendering -----------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                f'Pass render_mode="rgb_array" or "human" to gym.make("{self._env_id()}", ...).'
+            )
+            return None
+        if self._state is None:
+            raise ResetNeeded("Call reset() before render().")
+        if self._renderer is None:
+            from segway_gym.envs.two_wheel_rendering import TwoWheelRenderer
+
+            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], caption=self._env_id())
+        self._renderer.draw(self._state, self._torques, self._elapsed_steps * self.task.dt, trail=self._trail,
+                            path=self._path,
+                            commands=self._references if self._riding else None)
+        if self.render_mode == "human":
+            self._renderer.show()
+            return None
+        return self._renderer.to_array()
+
+    def _env_id(self) -> str:
+        return self.spec.id if self.spec is not None else ("SegwayTurn-v0" if self._riding else "SegwayPath-v0")
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

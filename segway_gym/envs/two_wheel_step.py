@@ -1,0 +1,65 @@
+"""The step sequence of the two-wheeled envs, as pure functions of one env's values (or of arrays of them).
+
+A step of :class:`~segway_gym.envs.TwoWheelEnv` and of its batch is the same
+sequence, in the same order as the planar envs' (:mod:`segway_gym.envs.step`):
+
+1. :func:`actuate`: each wheel's action, saturated at its motor's limit
+   (:func:`~segway_gym.sim.disturbances.motor_command`, the planar envs' own),
+   then the mechanics of :mod:`segway_gym.sim.two_wheel` over ``dt``;
+2. the task's errors on the true state after the step: the commands' (riding)
+   or the path's (:func:`segway_gym.envs.paths.errors`);
+3. :func:`outcome`: the cost terms, the cost, the reward
+   (:func:`~segway_gym.envs.reward.reward_from_cost`, the planar envs' own)
+   and the mechanical energy, and the termination (:func:`~segway_gym.envs.two_wheel_task.is_terminal`);
+4. the observation: the sensors, then the commands of the next step or the
+   path's errors, clipped into the space where the episode ended
+   (:func:`~segway_gym.envs.step.in_bounds`);
+5. :func:`step_info`: the info dict, with the same keys from both envs.
+
+The single env calls these with Python floats and ``math``'s functions, the
+batch with numpy arrays and numpy's.
+
+>>> import math
+>>> from segway_gym.sim import two_wheel
+>>> machine = two_wheel.model(two_wheel.TwoWheelParams())
+>>> state, left, right = actuate((0.0,) * 7, 0.5, -0.5, 100.0, 0.01, 1, machine, math.sin, math.cos, min, max)
+>>> left, right, state[5] > 0                   # opposite torques turn it: right wheel back, so clockwise?
+(50.0, -50.0, False)
+"""
+
+from __future__ import annotations
+
+from segway_gym.envs.reward import reward_from_cost
+from segway_gym.envs.two_wheel_task import COST_TERMS, cost_terms
+from segway_gym.sim import two_wheel
+from segway_gym.sim.disturbances import motor_command
+
+
+def actuate(state, left_action, right_action, max_torque, dt, substeps, machine, sin, cos, minimum, maximum):
+    """One step of the machine: ``(state after dt, left torque, right torque)`` (N·m), each wheel's torque its
+    action × ``max_torque`` saturated at ±max_torque, held over the step."""
+    left = motor_command(left_action, max_torque, 0.0, 0.0, minimum, maximum)
+    right = motor_command(right_action, max_torque, 0.0, 0.0, minimum, maximum)
+    return two_wheel.integrate(state, left, right, dt, substeps, machine, sin, cos), left, right
+
+
+def outcome(state, speed_error, yaw_rate_error, cross_track, heading_error, left_action, right_action, weights,
+            machine, cos, minimum):
+    """What a step earns on the true ``state`` after it, the task's errors and the clipped actions: the seven cost
+    terms of :data:`~segway_gym.envs.two_wheel_task.COST_TERMS`, their sum (the cost), the reward and the
+    mechanical energy (J), as one flat tuple of ten. ``minimum`` is ``min`` for floats, ``numpy.fmin`` for
+    arrays (a NaN cost counts as the cap)."""
+    pitch, pitch_rate = state[3], state[6]
+    terms = cost_terms(pitch, pitch_rate, speed_error, yaw_rate_error, cross_track, heading_error, left_action,
+                       right_action, weights)
+    cost = terms[0] + terms[1] + terms[2] + terms[3] + terms[4] + terms[5] + terms[6]
+    return (*terms, cost, reward_from_cost(cost, weights, minimum), two_wheel.mechanical_energy(state, machine, cos))
+
+
+def step_info(earned, left_torque, right_torque) -> dict:
+    """The info of a step (or a reset): the seven cost terms by name, their sum ``cost``, each wheel's applied
+    torque (N·m) and the mechanical ``energy`` (J), from :func:`outcome`'s tuple ``earned``; floats for one env,
+    arrays for a batch."""
+    info = dict(zip(COST_TERMS, earned[:7], strict=True))
+    info.update(cost=earned[7], left_torque=left_torque, right_torque=right_torque, energy=earned[9])
+    return info

@@ -1,0 +1,234 @@
+"""TwoWheelVectorEnv: many two-wheeled Segways stepped at once with the single env's step sequence."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.error import ResetNeeded
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from segway_gym.envs import commands, paths
+from segway_gym.envs.actions import validate_batch
+from segway_gym.envs.step import in_bounds
+from segway_gym.envs.task import MAX_EPISODE_STEPS, OBSERVATION_BOUND, check_options, check_render_mode, warn_diverged
+from segway_gym.envs.two_wheel_step import actuate, outcome, step_info
+from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
+from segway_gym.sim import two_wheel
+from segway_gym.sim.validation import integer
+
+
+class TwoWheelVectorEnv(VectorEnv):
+    """A batch of :class:`~segway_gym.envs.TwoWheelEnv` in numpy arrays, as ``gym.make_vec`` builds it.
+
+    The same task, spaces, draws and step sequence as the single env
+    (:mod:`segway_gym.envs.two_wheel_step`, on arrays), so a batch of one gives
+    the single env's episodes (to float rounding, 1e-12). One generator serves
+    the batch; envs that end restart on the next step (``AutoresetMode.NEXT_STEP``,
+    their action then ignored), with new draws. ``info`` is a dict of arrays
+    with the single env's keys.
+
+    >>> import gymnasium as gym
+    >>> import numpy as np
+    >>> import segway_gym
+    >>> envs = gym.make_vec("SegwayTurn-v0", num_envs=3)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape                  # pitch, pitch rate, speed, yaw rate and the two commands
+    (3, 6)
+    >>> obs, reward, terminated, truncated, info = envs.step(np.zeros((3, 2)))
+    >>> info["left_torque"].tolist()
+    [0.0, 0.0, 0.0]
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
+                 render_mode: str | None = None, **task_kwargs: Any):
+        self.num_envs = integer("num_envs", num_envs)
+        self.max_episode_steps = integer("max_episode_steps", max_episode_steps)
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.task = task = TwoWheelTask.from_kwargs(**task_kwargs)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
+        self.single_observation_space = task.observation_space()
+        self.single_action_space = task.action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._machine = two_wheel.model(task.params)
+        self._riding = task.goal == "ride"
+        n = self.num_envs
+        self._state: np.ndarray | None = None  # (7, n)
+        self._torques = np.zeros((2, n))
+        self._steps = np.zeros(n, dtype=np.int64)
+        if self._riding:
+            segments = task.commands[0].segments, task.commands[1].segments
+            self._schedules = tuple((np.zeros((k, n), dtype=np.int64), np.zeros((k, n))) for k in segments)
+            self._path = None
+        else:
+            self._schedules = None
+            self._path = np.zeros((n, task.path.points(task.duration), 3))
+        self._references = np.zeros((2, n))  # the commands shown (riding)
+        self._scored = np.zeros((2, n))  # the commands each step is scored against
+        self._index = np.zeros(n, dtype=np.int64)  # each env's nearest path point (-1: a new episode's, unknown)
+        self._window = task.path.window(task.dt)
+        self._prev_done = np.zeros(n, dtype=bool)
+        self._warned_divergence = False
+        self._renderer = None
+        self._trails: list[list] = [[] for _ in range(min(n, 16))]
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """float64 copy of the true states, shape (num_envs, 7)."""
+        return None if self._state is None else self._state.T.copy()
+
+    @property
+    def params(self):
+        return self.task.params
+
+    @property
+    def dt(self) -> float:
+        return self.task.dt
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
+        if isinstance(seed, (list, tuple)):  # Gymnasium allows a seed per env; the batch has one generator
+            seed = seed[0]
+        super().reset(seed=seed)
+        options = check_options(options, ("state", "reset_mask"))
+        mask = options.get("reset_mask")
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != bool:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
+            if self._state is None:
+                raise ResetNeeded("Call reset() without a reset_mask first.")
+        else:
+            mask = np.ones(self.num_envs, dtype=bool)
+        start = None
+        if "state" in options:
+            start = self.task.validate_start(options["state"], shape=(self.num_envs, 7))[mask]
+        if self._state is None:
+            self._state = np.zeros((7, self.num_envs))
+        index = np.flatnonzero(mask)
+        self._begin_episodes(index, start)
+        obs, _, _, info = self._observe(np.zeros((2, self.num_envs)))
+        return obs, info
+
+    def _begin_episodes(self, index: np.ndarray, start: np.ndarray | None) -> None:
+        """New episodes for the envs of ``index``, from the task's draws (starts drawn unless given)."""
+        episodes = self.task.sample_episodes(self.np_random, len(index), start)
+        self._state[:, index] = episodes.start.T
+        self._torques[:, index] = 0.0
+        self._steps[index] = 0
+        self._prev_done[index] = False
+        if self._riding:
+            for k, schedule in enumerate((episodes.speed_command, episodes.yaw_rate_command)):
+                for array, values in zip(self._schedules[k], schedule, strict=True):
+                    array[:, index] = values
+                self._references[k, index] = self._scored[k, index] = schedule[1][0]
+        else:
+            self._path[index] = episodes.path
+            self._index[index] = -1  # the next search is over the whole path (see _observe)
+        for i in index[index < len(self._trails)]:
+            self._trails[i] = []
+
+    def step(self, actions):
+        if self._state is None:
+            raise ResetNeeded("Call reset() before step().")
+        a = validate_batch(actions, self.num_envs, size=2).T  # (2, n), validated before anything changes
+        task = self.task
+        # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
+        index = np.flatnonzero(self._prev_done) if self._prev_done.any() else None
+        with np.errstate(all="ignore"):
+            moved, left, right = actuate(tuple(self._state), a[0], a[1], task.params.max_torque, task.dt,
+                                         task.substeps, self._machine, np.sin, np.cos, np.minimum, np.maximum)
+        self._state[:] = moved
+        self._torques[0], self._torques[1] = left, right
+        self._steps += 1
+        if self._riding:
+            self._scored[:] = self._references
+            for k in range(2):
+                self._references[k] = commands.level_at(self._steps, *self._schedules[k])
+        if index is not None:
+            self._begin_episodes(index, None)
+            a[:, index] = 0.0
+        obs, reward, terminated, info = self._observe(a)
+        truncated = self._steps >= self.max_episode_steps
+        if index is not None:
+            reward[index] = 0.0
+            terminated[index] = False
+            truncated[index] = False
+        self._prev_done = terminated | truncated
+        if self.render_mode is not None:
+            for i, trail in enumerate(self._trails):
+                trail.append((self._state[0, i], self._state[1, i]))
+        return obs, reward, terminated, truncated, info
+
+    def _observe(self, a: np.ndarray):
+        """(obs, reward, terminated, info) of the current states under the clipped actions ``a`` (2, n)."""
+        task, n = self.task, self.num_envs
+        state = tuple(self._state)
+        with np.errstate(all="ignore"):
+            if self._riding:
+                errors = (state[4] - self._scored[0], state[5] - self._scored[1], np.zeros(n), np.zeros(n))
+                shown = self._references.T
+            else:
+                new = self._index < 0
+                if new.any():  # new episodes: the nearest point of the whole path
+                    self._index[new] = paths.nearest(self._path[new], np.zeros(new.sum(), dtype=np.int64),
+                                                     state[0][new], state[1][new], (0, self._path.shape[1]))
+                self._index = paths.nearest(self._path, self._index, state[0], state[1], self._window)
+                cross, heading, progress, ahead = paths.errors(self._path, self._index, state[0], state[1], state[2],
+                                                               task.path)
+                errors = (state[4] - task.path.path_speed, np.zeros(n), cross, heading)
+                shown = np.column_stack([cross, heading, ahead])
+            earned = outcome(state, *errors, a[0], a[1], task.weights, self._machine, np.cos, np.fmin)
+        terminated = is_terminal(state[3], errors[2], task.tilt_limit, task.path_limit)
+        obs = np.empty((n, 4 + shown.shape[1]), dtype=np.float32)
+        values = np.column_stack([state[3], state[6], state[4], state[5], shown])
+        if terminated.any():  # the few envs that ended: their values clipped into the space, NaN read as 0
+            values[terminated] = [[in_bounds(v, OBSERVATION_BOUND) for v in row] for row in values[terminated].tolist()]
+            if not self._riding:
+                values[terminated, 5] = [in_bounds(v, np.pi) for v in values[terminated, 5].tolist()]
+        obs[:] = values
+        if not self._warned_divergence and not np.isfinite(earned[9]).all():
+            self._warned_divergence = True
+            warn_diverged()
+        info = step_info(earned, self._torques[0].copy(), self._torques[1].copy())
+        if self._riding:
+            info["speed_command"], info["yaw_rate_command"] = self._scored[0].copy(), self._scored[1].copy()
+        else:
+            info["progress"] = progress
+        return obs, earned[8], terminated, info
+
+    def render(self):
+        """An rgb_array frame: the env itself for num_envs == 1, else a grid of the first (up to 16)."""
+        if self.render_mode is None:
+            return None
+        if self._state is None:
+            raise ResetNeeded("Call reset() before render().")
+        from segway_gym.envs.two_wheel_rendering import TwoWheelRenderer
+
+        shown = len(self._trails)
+        columns = int(np.ceil(np.sqrt(shown)))
+        rows = int(np.ceil(shown / columns))
+        if self._renderer is None:
+            size = (800, 400) if shown == 1 else (400, 200)
+            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], *size)
+        tiles = []
+        for i in range(rows * columns):
+            if i < shown:
+                self._renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt,
+                                    trail=self._trails[i], path=None if self._path is None else self._path[i],
+                                    commands=self._references[:, i] if self._riding else None)
+                tiles.append(self._renderer.to_array())
+            else:
+                tiles.append(np.full_like(tiles[0], 255))
+        grid = [np.concatenate(tiles[r * columns:(r + 1) * columns], axis=1) for r in range(rows)]
+        return np.concatenate(grid, axis=0)
+
+    def close_extras(self, **kwargs):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,391 @@
+"""SegwayTurn-v0 and SegwayPath-v0: the two-wheeled envs, their batch, their paths and their LQR."""
+
+import copy
+import json
+import math
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import segway_gym
+from segway_gym import SegwayEnv, TwoWheelEnv, TwoWheelVectorEnv
+from segway_gym.control import two_wheel_control
+from segway_gym.envs import paths
+from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS
+from segway_gym.envs.two_wheel_task import COST_TERMS, TwoWheelTask
+from segway_gym.sim import two_wheel
+from segway_gym.sim.two_wheel import TwoWheelParams
+
+IDS = segway_gym.TWO_WHEEL_ENV_IDS
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("env_id", IDS)
+def test_both_checkers_pass_without_a_warning(env_id):
+    gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+    gym_check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
+    sb3_check_env(gym.make(env_id).unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_registration_spaces_and_batch_entry_point(env_id):
+    env = gym.make(env_id)
+    assert isinstance(env.unwrapped, TwoWheelEnv) and env.spec.max_episode_steps == 1000
+    assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
+    columns = env.unwrapped.task.observation_columns()
+    assert env.observation_space.shape == (len(columns),) == ((6,) if env_id == "SegwayTurn-v0" else (14,))
+    envs = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(envs.unwrapped, TwoWheelVectorEnv)
+    assert envs.single_observation_space == env.observation_space
+
+
+def test_equal_torques_ride_exactly_as_segway_v0():
+    """The issue's reduction: equal wheel actions (each of a 100 N·m motor) are Segway-v0's action of its
+    200 N·m motor, and x, phi and their rates agree step by step to 1e-9, through a fall."""
+    rng = np.random.default_rng(5)
+    planar, turning = SegwayEnv(), TwoWheelEnv()
+    assert TwoWheelParams().planar() == planar.params
+    start = [0.2, 0.15, -0.3, 0.4]
+    planar.reset(options={"state": start})
+    turning.reset(options={"state": [start[0], 0.0, 0.0, start[1], start[2], 0.0, start[3]]})
+    ended = False
+    for _ in range(400):
+        a = float(rng.uniform(-1, 1))
+        _, _, planar_done, _, planar_info = planar.step(np.array([a], dtype=np.float32))
+        _, _, turning_done, _, info = turning.step(np.array([a, a], dtype=np.float32))
+        x, y, heading, pitch, speed, yaw_rate, pitch_rate = turning.state
+        np.testing.assert_allclose([x, pitch, speed, pitch_rate], planar.state, rtol=0, atol=1e-9)
+        assert y == heading == yaw_rate == 0.0
+        assert info["left_torque"] + info["right_torque"] == pytest.approx(planar_info["torque"], abs=1e-9)
+        assert info["energy"] == pytest.approx(planar_info["energy"], rel=1e-12)
+        if planar_done:  # Segway-v0 ends at its track limit or a fall; ride on until the body falls
+            ended = ended or abs(planar.state[1]) > 0.5
+        if turning_done:
+            break
+    assert turning_done and ended
+
+
+def test_a_larger_right_torque_turns_left():
+    env = TwoWheelEnv()
+    env.reset(options={"state": [0.0] * 7})
+    for _ in range(20):
+        env.step(np.array([0.0, 0.2], dtype=np.float32))
+    assert env.state[5] > 0  # counter-clockwise
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_same_seed_same_episode_and_the_draws_use_np_random(env_id):
+    def run(seed):
+        env = gym.make(env_id)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for a in np.linspace(-0.3, 0.3, 50):
+            out.append(env.step(np.array([a, -a], dtype=np.float32))[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(4), run(4))
+    assert not np.array_equal(run(4), run(5))
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_env_i_of_the_batch_matches_a_single_env_across_an_autoreset(env_id):
+    n, steps = 4, 160
+    kwargs = TWO_WHEEL_DEFAULTS[env_id]
+    vec = TwoWheelVectorEnv(n, max_episode_steps=70, **kwargs)
+    rng = np.random.default_rng(2)
+    actions = rng.uniform(-1.2, 1.2, (steps, n, 2))
+    obs, info = vec.reset(seed=7)
+    # A batch of one draws what the single env draws from the same seed.
+    single_obs, single_info = TwoWheelEnv(**kwargs).reset(seed=7)
+    one_obs, _ = TwoWheelVectorEnv(1, **kwargs).reset(seed=7)
+    np.testing.assert_allclose(one_obs[0], single_obs, rtol=0, atol=1e-6)
+    singles = [TwoWheelEnv(**kwargs) for _ in range(n)]
+    for i, env in enumerate(singles):
+        env.reset(seed=0)
+        _copy_episode(vec, i, env)
+    pending = np.zeros(n, dtype=bool)
+    resets = 0
+    for t in range(steps):
+        obs, reward, terminated, truncated, info = vec.step(actions[t])
+        for i, env in enumerate(singles):
+            if pending[i]:
+                assert reward[i] == 0 and not terminated[i] and not truncated[i]
+                _copy_episode(vec, i, env)
+                resets += 1
+                continue
+            s_obs, s_reward, s_terminated, _, s_info = env.step(actions[t, i])
+            np.testing.assert_allclose(vec.state[i], env.state, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(obs[i], s_obs, rtol=1e-6, atol=1e-6)
+            assert reward[i] == pytest.approx(s_reward, abs=1e-12)
+            assert terminated[i] == s_terminated
+            assert set(info) == set(s_info)
+            for key, value in s_info.items():
+                assert info[key][i] == pytest.approx(value, abs=1e-9), key
+        pending = terminated | truncated
+    assert resets >= n
+
+
+def _copy_episode(vec, i, env):
+    """Put env i's episode of the batch (its state, commands or path) into the single env."""
+    env.reset(options={"state": vec.state[i]})
+    if vec.task.goal == "ride":
+        env._schedules = tuple((starts[:, i].tolist(), levels[:, i].tolist()) for starts, levels in vec._schedules)
+        env._references = tuple(float(v) for v in vec._references[:, i])
+    else:
+        env._path = vec._path[i].copy()
+        env._index = int(vec._index[i])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_pickle_and_deepcopy_in_every_state(env_id):
+    env = gym.make(env_id, render_mode="rgb_array")
+    for stage in ("new", "reset", "mid", "ended"):
+        if stage == "reset":
+            env.reset(seed=1)
+        elif stage == "mid":
+            for _ in range(30):
+                env.step(np.array([0.1, 0.3], dtype=np.float32))
+            env.render()
+        elif stage == "ended":
+            terminated = False
+            while not terminated:
+                terminated = env.step(np.array([1.0, 1.0], dtype=np.float32))[2]
+        for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+            if stage == "new":
+                clone.reset(seed=3)
+                env_copy = copy.deepcopy(env)
+                env_copy.reset(seed=3)
+                np.testing.assert_array_equal(clone.unwrapped.state, env_copy.unwrapped.state)
+                continue
+            a = np.array([0.2, -0.1], dtype=np.float32)
+            if stage != "ended":
+                twin = copy.deepcopy(env)
+                np.testing.assert_array_equal(clone.step(a)[0], twin.step(a)[0])
+            np.testing.assert_array_equal(clone.unwrapped.state, env.unwrapped.state if stage == "ended"
+                                          else twin.unwrapped.state)
+    batch = TwoWheelVectorEnv(3, **TWO_WHEEL_DEFAULTS[env_id])
+    batch.reset(seed=0)
+    batch.step(np.zeros((3, 2)))
+    clone = pickle.loads(pickle.dumps(batch))
+    np.testing.assert_array_equal(clone.step(np.ones((3, 2)) * 0.1)[0], batch.step(np.ones((3, 2)) * 0.1)[0])
+
+
+@pytest.mark.parametrize("bad", [[0.1], [0.1, 0.2, 0.3], [np.nan, 0.0], [0.0, np.inf], "0.1", [True, False],
+                                 None, [[0.1, 0.2]]])
+def test_bad_actions_raise_and_change_nothing(bad):
+    env = TwoWheelEnv()
+    env.reset(seed=0)
+    before = env.state
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+    np.testing.assert_array_equal(env.state, before)
+    vec = TwoWheelVectorEnv(2)
+    vec.reset(seed=0)
+    before = vec.state
+    with pytest.raises(ValueError, match="actions"):
+        vec.step(bad if isinstance(bad, str) or bad is None else np.array([bad, bad]))
+    np.testing.assert_array_equal(vec.state, before)
+
+
+def test_actions_are_clipped():
+    env = TwoWheelEnv()
+    env.reset(seed=0)
+    info = env.step(np.array([3.0, -7.0]))[4]
+    assert (info["left_torque"], info["right_torque"]) == (100.0, -100.0)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"goal": "walk"}, "goal"), ({"dt": 0}, "dt"), ({"tilt_limit": 2.0}, "tilt_limit"),
+    ({"reset_noise": [0.1] * 4}, "reset_noise"), ({"speed_range": [1, -1]}, "speed_range"),
+    ({"yaw_rate_range": "fast"}, "yaw_rate_range"), ({"command_hold": [0, 1]}, "command_hold"),
+    ({"speed_weight": -1}, "speed_weight"), ({"max_cost": 0}, "max_cost"), ({"path_speed": 0}, "path_speed"),
+    ({"max_curvature": -0.1}, "max_curvature"), ({"lookahead": []}, "lookahead"),
+    ({"lookahead": [1, "far"]}, "lookahead"), ({"path_limit": 0}, "path_limit"),
+    ({"params": {"track_width": 0}}, "track_width"), ({"params": {"body_length": 1}}, "body_length"),
+    ({"goal": "path", "reset_noise": [0, 2, 0, 0, 0, 0, 0]}, "reset_noise"),
+])
+def test_bad_arguments_raise_naming_them(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        TwoWheelEnv(**kwargs)
+    with pytest.raises(ValueError, match=name):
+        TwoWheelVectorEnv(2, **kwargs)
+
+
+def test_unknown_arguments_and_options_are_refused():
+    with pytest.raises(TypeError, match="track_limit"):
+        TwoWheelEnv(track_limit=3.0)  # a planar argument: the floor has no track
+    env = TwoWheelEnv()
+    with pytest.raises(ValueError, match="seed_state"):
+        env.reset(options={"seed_state": 1})
+    for state in ([0.0] * 4, [0, 0, 0, 0.9, 0, 0, 0], [0, 0, 0, 0, math.nan, 0, 0], ["a"] * 7):
+        with pytest.raises(ValueError, match="options"):
+            env.reset(options={"state": state})
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_observations_stay_in_the_space_and_info_has_the_same_keys(env_id):
+    env = gym.make(env_id)
+    space = env.observation_space
+    rng = np.random.default_rng(0)
+    obs, info = env.reset(seed=0)
+    keys = set(info)
+    assert set(COST_TERMS) <= keys and {"cost", "left_torque", "right_torque", "energy"} <= keys
+    episodes = 0
+    for _ in range(3000):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        assert obs in space and set(info) == keys
+        assert 0.0 <= reward <= 1.0
+        assert info["cost"] == pytest.approx(sum(info[k] for k in COST_TERMS))
+        if terminated or truncated:
+            episodes += 1
+            obs, info = env.reset()
+    assert episodes >= 3
+
+
+def test_the_riding_commands_change_and_the_observation_shows_the_next():
+    env = gym.make("SegwayTurn-v0")
+    obs, info = env.reset(seed=0)
+    assert (obs[4], obs[5]) == pytest.approx((info["speed_command"], info["yaw_rate_command"]))
+    seen, shown = set(), (obs[4], obs[5])
+    for _ in range(1000):
+        obs, _, _, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+        assert (info["speed_command"], info["yaw_rate_command"]) == pytest.approx(shown)  # scored as shown
+        shown = (obs[4], obs[5])
+        seen.add(shown)
+        assert -1.5 <= obs[4] <= 1.5 and -1.0 <= obs[5] <= 1.0
+    assert truncated and len(seen) >= 4  # both commands change every 2-4 s, apart
+
+
+# Paths ----------------------------------------------------------------------------------------
+
+def test_paths_are_smooth_start_at_the_origin_and_keep_their_spacing():
+    model = paths.PathModel()
+    path = model.from_uniforms(np.random.default_rng(0).random((50, model.draws)), duration=10.0)
+    assert path.shape == (50, model.points(10.0), 3)
+    np.testing.assert_array_equal(path[:, 0], 0.0)
+    steps = np.hypot(*np.diff(path[:, :, :2], axis=1).transpose(2, 0, 1))
+    np.testing.assert_allclose(steps, model.path_spacing, rtol=1e-12)
+    curvature = np.diff(path[:, :, 2], axis=1) / model.path_spacing
+    assert np.abs(curvature).max() <= model.max_curvature + 1e-12
+    assert np.abs(curvature).max() > 0.5 * model.max_curvature  # bends, not a straight line
+    # Each point's heading is the direction to the next, to the spacing's order.
+    chord = np.arctan2(*np.diff(path[:, :, 1::-1], axis=1).transpose(2, 0, 1))
+    assert np.abs(paths.wrap_angle(chord - 0.5 * (path[:, 1:, 2] + path[:, :-1, 2]))).max() < 1e-12
+
+
+def test_path_errors_in_the_machines_frame():
+    model = paths.PathModel(lookahead=(1.0,))
+    path = model.from_uniforms(np.random.default_rng(1).random((1, model.draws)), duration=10.0)
+    k = 40
+    px, py, heading = path[0, k]
+    normal = np.array([-math.sin(heading), math.cos(heading)])
+    # 0.3 m to the path's left, turned 0.2 rad to the right of it.
+    x, y = np.array([px, py]) + 0.3 * normal
+    index = paths.nearest(path, np.array([k - 3]), x, y, model.window(0.01))
+    assert index.tolist() == [k]
+    cross, heading_error, progress, ahead = paths.errors(path, index, x, y, heading - 0.2, model)
+    assert cross[0] == pytest.approx(0.3) and heading_error[0] == pytest.approx(-0.2)
+    assert progress[0] == pytest.approx(k * model.path_spacing)
+    target = path[0, k + 10, :2] - [x, y]  # 1 m further along the path
+    forward = target @ [math.cos(heading - 0.2), math.sin(heading - 0.2)]
+    left = target @ [-math.sin(heading - 0.2), math.cos(heading - 0.2)]
+    np.testing.assert_allclose(ahead[0], [forward, left], rtol=1e-12)
+
+
+def test_leaving_the_path_ends_the_episode():
+    env = TwoWheelEnv(goal="path", path_limit=0.5)
+    rider = two_wheel_control.two_wheel_baseline("lqr", {"goal": "ride"})
+    obs, _ = env.reset(seed=0)
+    terminated, steps = False, 0
+    while not terminated and steps < 1000:  # balanced, in a tight circle to the left: away from the path
+        obs, _, terminated, _, info = env.step(rider(np.r_[obs[:4], 0.5, 1.0]))
+        steps += 1
+    assert terminated and abs(env.state[3]) < 0.5 and info["cost_cross_track"] > 0.5 ** 2
+
+
+# The LQR baseline -------------------------------------------------------------------------------
+
+def test_the_linearisation_matches_finite_differences_of_the_model():
+    params = TwoWheelParams(track_width=0.6, body_yaw_inertia=4.0)
+    a, b = two_wheel_control.linearization(params)
+    machine = two_wheel.model(params)
+    places = [3, 4, 5, 6]  # pitch, speed, yaw_rate, pitch_rate in the 7-state
+
+    def derivative(s, u):
+        state = [0.0] * 7
+        for place, value in zip(places, s, strict=True):
+            state[place] = value
+        d = two_wheel.state_derivative(state, u[0] * params.max_torque, u[1] * params.max_torque, machine)
+        return np.array([d[p] for p in places])
+
+    h = 1e-6
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        np.testing.assert_allclose((derivative(e, (0, 0)) - derivative(-e, (0, 0))) / (2 * h), a[:, j], atol=1e-6)
+    for j in range(2):
+        u = np.zeros(2)
+        u[j] = h
+        np.testing.assert_allclose((derivative(np.zeros(4), u) - derivative(np.zeros(4), -u)) / (2 * h), b[:, j],
+                                   rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_lqr_rides_and_follows_every_episode(env_id):
+    kwargs = TWO_WHEEL_DEFAULTS[env_id]
+    policy = two_wheel_control.two_wheel_baseline("lqr", kwargs)
+    envs = TwoWheelVectorEnv(20, **kwargs)
+    obs, _ = envs.reset(seed=11)
+    fell = np.zeros(20, dtype=bool)
+    errors = []
+    for _ in range(1000):
+        obs, _, terminated, _, info = envs.step(policy(obs))
+        fell |= terminated
+        errors.append(obs[:, 4] if env_id == "SegwayPath-v0" else obs[:, 3] - info["yaw_rate_command"])
+    assert not fell.any()
+    errors = np.array(errors)[100:]
+    if env_id == "SegwayPath-v0":
+        assert np.sqrt(np.mean(errors ** 2)) < 0.1  # m off the path
+        assert info["progress"].min() > 8.0  # m in 10 s at 1 m/s
+    else:
+        assert np.median(np.abs(errors)) < 0.05  # rad/s off the commanded yaw rate
+    zero = two_wheel_control.two_wheel_baseline("zero", kwargs)
+    assert zero(obs).shape == (20, 2) and not zero(obs).any()
+    with pytest.raises(ValueError, match="lqr_delay"):
+        two_wheel_control.two_wheel_baseline("lqr_delay", kwargs)
+
+
+def test_render_draws_the_floor_and_the_pitch():
+    env = gym.make("SegwayPath-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(50):
+        env.step(np.array([0.2, 0.25], dtype=np.float32))
+    frame = env.render()
+    assert frame.shape == (400, 800, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 10  # more than a blank frame
+    grid = TwoWheelVectorEnv(4, render_mode="rgb_array", goal="ride")
+    grid.reset(seed=0)
+    grid.step(np.zeros((4, 2)))
+    assert grid.render().shape == (2 * 200, 2 * 400, 3)
+    assert TwoWheelTask().env_kwargs()["goal"] == "ride"
+    assert TwoWheelEnv(**TwoWheelTask(goal="path").env_kwargs()).task == TwoWheelTask(goal="path")
+
+
+def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
+    from segway_gym.cli import evaluate
+
+    out = tmp_path / "eval"
+    assert evaluate.main(["lqr", "zero", "--env", "SegwayPath-v0", "--episodes", "4", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["policies"]["lqr"]["success_rate"] == 1.0 and results["policies"]["zero"]["success_rate"] == 0.0
+    assert results["policies"]["lqr"]["mean_progress"] > 8.0
+    assert {"results.md", "floor.png"} <= {p.name for p in out.iterdir()}
+    capsys.readouterr()
+    assert evaluate.main(["runs/x/best_model.zip", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "baselines lqr, zero" in error
+    assert evaluate.main(["lqr", "--env", "SegwayTurn-v0", "--suite", "robust"]) == 2
