@@ -386,6 +386,47 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     assert {"results.md", "floor.png"} <= {p.name for p in out.iterdir()}
     capsys.readouterr()
     assert evaluate.main(["runs/x/best_model.zip", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
+    assert capsys.readouterr().err == "evaluate.py: error: runs/x/best_model.zip: no such model file\n"
+    assert evaluate.main(["pretrained:ppo", "pid", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "baselines lqr, zero" in error
+    assert error.count("\n") == 1 and "baselines lqr, zero and SB3 .zip models" in error and "'pid'" in error
     assert evaluate.main(["lqr", "--env", "SegwayTurn-v0", "--suite", "robust"]) == 2
+
+
+# Training on the floor ----------------------------------------------------------------------------
+
+def test_a_two_wheeled_run_config_is_checked_before_anything_trains():
+    from segway_gym.errors import ConfigError
+    from segway_gym.rl.config import new_config, task_kwargs
+
+    config = new_config("ppo", "SegwayPath-v0", ["path_speed:1.5"], 0, "batched", "cpu", 1, None, [])
+    assert task_kwargs(config)["goal"] == "path" and task_kwargs(config)["path_speed"] == 1.5
+    assert config["hyperparams"]["train_env_kwargs"] == {"alive_bonus": 3.0, "max_cost": 3.0}
+    with pytest.raises(ConfigError, match="path_speed"):
+        new_config("ppo", "SegwayPath-v0", ["path_speed:-1"], 0, "batched", "cpu", 1, None, [])
+    with pytest.raises(ConfigError, match="eval_roa"):
+        new_config("ppo", "SegwayTurn-v0", [], 0, "batched", "cpu", 1, None, ["eval_roa:true"])
+    with pytest.raises(ConfigError, match="without wrappers"):
+        new_config("ppo", "SegwayTurn-v0", [], 0, "batched", "cpu", 1, None,
+                   ["env_wrapper:[{segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 100}}]"])
+
+
+@pytest.mark.slow
+def test_train_resume_and_evaluate_a_ppo_on_the_path(tmp_path):
+    from tests.conftest import run_script
+
+    run = tmp_path / "run"
+    first = run_script("train.py", "--algo", "ppo", "--env", "SegwayPath-v0", "--timesteps", 2048, "--n-envs", 4,
+                       "--eval-freq", 1024, "--eval-episodes", 4, "--out", run)
+    assert first.returncode == 0, first.stderr
+    assert "--env SegwayPath-v0" in first.stdout  # the hint to evaluate it names its env
+    resumed = run_script("train.py", "--resume", run, "--timesteps", 4096)
+    assert resumed.returncode == 0, resumed.stderr
+    rows = (run / "evaluations.csv").read_text().splitlines()
+    assert rows[0].startswith("timesteps,") and len(rows) == 1 + 4 and "cost_ratio_to_lqr" in rows[0]
+    table = run_script("evaluate.py", run / "best_model.zip", "lqr", "--episodes", 4, "--out", tmp_path / "eval")
+    assert table.returncode == 0, table.stderr
+    results = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert results["env_id"] == "SegwayPath-v0" and set(results["policies"]) == {"best_model", "lqr"}
+    wrong = run_script("evaluate.py", run / "best_model.zip", "lqr", "--env", "SegwayTurn-v0", "--episodes", 2)
+    assert wrong.returncode == 2 and "trained on SegwayPath-v0" in wrong.stderr

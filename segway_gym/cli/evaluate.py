@@ -19,7 +19,8 @@ exported policies never hold any.
 
 --env picks the registered env (default: the models' own run, else Segway-v0);
 the two-wheeled SegwayTurn-v0 and SegwayPath-v0 take the baselines lqr and zero
-(writing results.json, results.md and floor.png, the tracks on the floor);
+and SB3 models trained on them (writing results.json, results.md and floor.png,
+the tracks on the floor);
 --env-kwargs go on top of its arguments. With --out DIR it writes results.json,
 results.csv, results.md and the plots trajectories.png, returns.png and
 region_of_attraction.png (and with --video, one GIF per policy).
@@ -78,10 +79,9 @@ def evaluate(args) -> dict:
     """What the command does: the table (or the suite's) of the POLICY arguments, and the files in --out."""
     from segway_gym import policies
     from segway_gym.control import benchmark, evaluation, reports
-    from segway_gym.envs.registration import TWO_WHEEL_ENV_IDS
     from segway_gym.rl.hyperparams import parse_overrides
 
-    if args.env in TWO_WHEEL_ENV_IDS:
+    if is_two_wheel(task_of(args)):
         return evaluate_two_wheel(args, parse_overrides(args.env_kwargs, "--env-kwargs"))
     resolved = policies.resolve(args.policies, parse_overrides(args.env_kwargs, "--env-kwargs"), args.algo,
                                 args.seed, args.env, args.trust_pickle)
@@ -109,26 +109,66 @@ def evaluate(args) -> dict:
     return results
 
 
+def task_of(args) -> str | None:
+    """The env id the table is on: --env, else the run of the first SB3 model given (None: the default)."""
+    if args.env is not None:
+        return args.env
+    from segway_gym.policies import PREFIX, is_policy_file
+
+    for spec in args.policies:
+        if is_policy_file(spec) and not spec.startswith(PREFIX) and Path(spec).suffix == ".zip":
+            from segway_gym.rl import models
+
+            return models.model_settings(Path(spec), args.algo)[1]
+    return None
+
+
+def is_two_wheel(env_id: str | None) -> bool:
+    from segway_gym.envs.registration import is_two_wheel as two_wheeled
+
+    return two_wheeled(env_id)
+
+
 def evaluate_two_wheel(args, overrides: dict) -> dict:
-    """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines, on the same episodes."""
+    """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines and SB3 models trained
+    on them, on the same episodes."""
     from segway_gym.control import two_wheel_evaluation
     from segway_gym.control.two_wheel_control import TWO_WHEEL_BASELINES, two_wheel_baseline
     from segway_gym.envs.registration import env_kwargs
+    from segway_gym.policies import policy_name
 
+    env_id = task_of(args)
     if args.suite:
-        raise ValueError(f"--suite robust serves the planar envs; {args.env} has no robust models yet")
-    unknown = [spec for spec in args.policies if spec not in TWO_WHEEL_BASELINES]
+        raise ValueError(f"--suite robust serves the planar envs; {env_id} has no robust models yet")
+    zips = [spec for spec in args.policies if spec.endswith(".zip")]
+    unknown = [spec for spec in args.policies if spec not in TWO_WHEEL_BASELINES and spec not in zips]
     if unknown:
-        raise PolicyError(f"{args.env} is evaluated with the baselines {', '.join(TWO_WHEEL_BASELINES)} (trained "
-                          f"agents and exports of it are not supported yet), got {', '.join(map(repr, unknown))}")
-    kwargs = env_kwargs(args.env, overrides)
-    chosen = {name: two_wheel_baseline(name, kwargs) for name in dict.fromkeys(args.policies)}
-    results, rollouts = two_wheel_evaluation.evaluate(chosen, args.env, kwargs, args.episodes, args.seed)
+        raise PolicyError(f"{env_id} is evaluated with the baselines {', '.join(TWO_WHEEL_BASELINES)} and SB3 .zip "
+                          f"models trained on it (exports and shipped agents of it do not exist yet), got "
+                          f"{', '.join(map(repr, unknown))}")
+    saved = {}
+    if zips:
+        from segway_gym.rl import models
+
+        _, run_env_id, saved = models.model_settings(Path(zips[0]), args.algo)
+        if run_env_id is not None and run_env_id != env_id:
+            raise PolicyError(f"{zips[0]} was trained on {run_env_id}, not {env_id}")
+    kwargs = env_kwargs(env_id, {**saved, **overrides})
+    chosen = {}
+    for spec in args.policies:
+        name = policy_name(spec, set(chosen))
+        if spec in zips:
+            from segway_gym.rl import models
+
+            chosen[name] = models.load_model(spec, kwargs, args.algo, args.trust_pickle, env_id=env_id)
+        else:
+            chosen[name] = two_wheel_baseline(spec, kwargs)
+    results, rollouts = two_wheel_evaluation.evaluate(chosen, env_id, kwargs, args.episodes, args.seed)
     two_wheel_evaluation.print_table(results)
     if args.out is not None:
         written = two_wheel_evaluation.write(results, rollouts, args.out, plot=not args.no_plots)
         if args.video:
-            written += two_wheel_evaluation.write_videos(chosen, args.env, kwargs, args.seed, args.out)
+            written += two_wheel_evaluation.write_videos(chosen, env_id, kwargs, args.seed, args.out)
         print(f"wrote {', '.join(written)} to {args.out}/")
     return results
 

@@ -84,11 +84,12 @@ def summary(config, run_dir: Path, callback, seconds: float, evaluate: str = "py
     from rich.console import Console
     from rich.table import Table
 
+    from segway_gym.envs.registration import is_two_wheel
     from segway_gym.rl.scoring import score
 
     final = callback.final
     table = Table(title=f"{config['algo'].upper()} on {config['env_id']} after {final['timesteps']} steps "
-                        f"({seconds:.0f} s): {len(callback.starts)} fixed-seed episodes")
+                        f"({seconds:.0f} s): {config['hyperparams']['eval_episodes']} fixed-seed episodes")
     for column in ("policy", "success", "return", "cost/step", "return/LQR", "cost/LQR"):
         table.add_column(column, justify="right")
     best = max(callback.history, key=score)
@@ -102,7 +103,8 @@ def summary(config, run_dir: Path, callback, seconds: float, evaluate: str = "py
     console.print(table)
     console.print(f"run folder: {run_dir}/  (model.zip: final; best_model.zip: the best evaluation of the run, "
                   f"{runs.BEST_RECORD}; config.yml, evaluations.csv, checkpoints/, monitor/, tensorboard/)")
-    console.print(f"evaluate it: {evaluate} {run_dir / runs.BEST_MODEL} lqr --out {run_dir / 'eval'}")
+    console.print(f"evaluate it: {evaluate} {run_dir / runs.BEST_MODEL} lqr --out {run_dir / 'eval'}"
+                  + (f" --env {config['env_id']}" if is_two_wheel(config["env_id"]) else ""))
 
 
 def main(argv: list[str] | None = None, prog: str = "train.py") -> int:

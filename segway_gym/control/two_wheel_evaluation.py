@@ -136,7 +136,7 @@ def print_table(results: dict) -> None:
         table.add_column(HEADERS[metric], justify="right")
     for name, values in results["policies"].items():
         table.add_row(name, *(_cell(m, values[m]) for m in shown))
-    Console().print(table)
+    Console(width=160).print(table)
 
 
 def write(results: dict, rollouts: dict, out: Path, plot: bool = True) -> list[str]:

@@ -106,6 +106,24 @@ def register_envs() -> None:
             register(id=env_id, kwargs=dict(kwargs), **entry)
 
 
+def is_two_wheel(env_id: str | None) -> bool:
+    """Whether ``env_id`` is one of the two-wheeled ids (:data:`TWO_WHEEL_ENV_IDS`), whose task, batch, baselines
+    and evaluation are their own."""
+    return env_id in TWO_WHEEL_ENV_IDS
+
+
+def batch_class(env_id: str | None):
+    """The native batch of ``env_id``: :class:`~segway_gym.envs.TwoWheelVectorEnv` for a two-wheeled id, else
+    :class:`~segway_gym.envs.SegwayVectorEnv` (the planar ids, and None)."""
+    if is_two_wheel(env_id):
+        from segway_gym.envs.two_wheel_vector import TwoWheelVectorEnv
+
+        return TwoWheelVectorEnv
+    from segway_gym.envs.vector import SegwayVectorEnv
+
+    return SegwayVectorEnv
+
+
 def env_kwargs(env_id: str, overrides: dict | None = None) -> dict:
     """The keyword arguments of a registered Segway env id, with ``overrides`` on top."""
     if env_id not in ENV_IDS + TWO_WHEEL_ENV_IDS:

@@ -76,6 +76,28 @@ SegwayVelocity-v0:
     features_extractor_class='ScaledObservation', features_extractor_kwargs=dict(scale=[100.0, 1.0, 1.0, 1.0, 1.0]))"
 
 # train.py's own settings (RL Zoo reads only env ids, so it ignores this section).
+# The two-wheeled envs: no mirror actor (the planar one's symmetry is x -> -x; here the left-right
+# mirror also swaps the two wheels), no wrappers (the batch takes none), full 10 s episodes, raw
+# observations. A first configuration, not tuned: docs/riding.md has what it reaches.
+SegwayTurn-v0: &two_wheel
+  n_timesteps: 1.0e+6
+  n_envs: 16
+  policy: MlpPolicy
+  normalize: false
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_1.0e-3
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh)"
+
+SegwayPath-v0:
+  <<: *two_wheel
+
 train.py:
   # Training starts twice as wide in tilt and tilt rate as the task's (±0.2 rad, ±0.2 rad/s): the
   # evaluation's hardest starts, a lean of nearly 0.1 rad away from a target 2 m behind, are then
@@ -86,6 +108,12 @@ train.py:
     train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
   SegwayVelocity-v0:
     train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
+  # Three times the alive bonus and the cost cap in training, as for SegwayGoto-v0: at the start the
+  # speed error alone (1 m/s) costs the task's cap, so with the task's reward staying up earned nothing
+  # until the machine was moving, and PPO did not learn to balance in 170k steps (seed 0).
+  SegwayTurn-v0: &two_wheel_training
+    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0}
+  SegwayPath-v0: *two_wheel_training
 
 # tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a
 # hyperparameter, a key inside a mapping (policy_kwargs.log_std_init), or an argument of an

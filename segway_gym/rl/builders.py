@@ -74,7 +74,7 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
             env_kwargs = {**env_kwargs, **as_env_kwargs(wrappers)}
             from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
-            venv = SegwaySB3VecEnv(num_envs=hp["n_envs"], seed=config["seed"], **env_kwargs)
+            venv = SegwaySB3VecEnv(num_envs=hp["n_envs"], seed=config["seed"], env_id=config["env_id"], **env_kwargs)
             return VecMonitor(venv, filename=str(monitor))
         cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[config["vec_env"]]
         return sb3_make_vec_env(config["env_id"], n_envs=hp["n_envs"], seed=config["seed"], env_kwargs=env_kwargs,

@@ -127,15 +127,26 @@ def new_config(algo: str | None, env_id: str | None, env_kwargs: list[str], seed
 
 def check_task(config: dict) -> None:
     """The run's task (a registered id's, with the run's env settings) validated as the env will: a one-line
-    ConfigError before anything is built. Ids other than segway-gym's are left to their envs."""
-    from segway_gym.envs.registration import ENV_IDS
+    ConfigError before anything is built. Ids other than segway-gym's are left to their envs. The two-wheeled
+    ids have none of the planar evaluations' extras (the region of attraction, the robustness conditions, the
+    sensor curriculum): asking for one is refused here too."""
+    from segway_gym.envs.registration import ENV_IDS, is_two_wheel
     from segway_gym.envs.task import SegwayTask
+    from segway_gym.envs.two_wheel_task import TwoWheelTask
 
-    if config["env_id"] in ENV_IDS:
-        try:
-            SegwayTask.from_kwargs(**task_kwargs(config))
-        except (TypeError, ValueError) as error:
-            raise ConfigError(f"env settings: {error}") from None
+    if config["env_id"] not in ENV_IDS and not is_two_wheel(config["env_id"]):
+        return
+    task = TwoWheelTask if is_two_wheel(config["env_id"]) else SegwayTask
+    try:
+        task.from_kwargs(**task_kwargs(config))
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"env settings: {error}") from None
+    if is_two_wheel(config["env_id"]):
+        planar_only = [key for key in ("eval_roa", "eval_conditions", "curriculum")
+                       if config["hyperparams"].get(key)]
+        if planar_only:
+            raise ConfigError(f"{', '.join(planar_only)}: the planar envs' evaluations; {config['env_id']} has "
+                              f"none of them yet")
 
 
 def source_commit() -> str:
@@ -181,12 +192,16 @@ def check_config(config: Any, path: Path) -> dict:
 
 def check_batched(env_id: str, hyperparams: dict) -> None:
     """What ``--vec-env batched`` needs: a registered Segway id, and env_wrapper entries the batch can equal
-    (``ShapedReward``, ``ShorterEpisodes``); ConfigError naming the way out otherwise."""
-    from segway_gym.envs.registration import ENV_IDS
+    (``ShapedReward``, ``ShorterEpisodes``; none for a two-wheeled id); ConfigError naming the way out otherwise."""
+    from segway_gym.envs.registration import ENV_IDS, TWO_WHEEL_ENV_IDS, is_two_wheel
     from segway_gym.envs.wrappers import as_env_kwargs
 
-    if env_id not in ENV_IDS:
-        raise ConfigError(f"--vec-env batched serves {', '.join(ENV_IDS)}; use --vec-env dummy or subproc for {env_id}")
+    if env_id not in ENV_IDS + TWO_WHEEL_ENV_IDS:
+        raise ConfigError(f"--vec-env batched serves {', '.join(ENV_IDS + TWO_WHEEL_ENV_IDS)}; use --vec-env dummy "
+                          f"or subproc for {env_id}")
+    if is_two_wheel(env_id) and hyperparams.get("env_wrapper"):
+        raise ConfigError(f"--vec-env batched runs {env_id} without wrappers (its env_wrapper entries are the planar "
+                          f"envs'); use --vec-env dummy or subproc")
     try:
         as_env_kwargs(hyperparams.get("env_wrapper"))
     except ValueError as error:
@@ -245,7 +260,7 @@ def task_kwargs(config: dict) -> dict:
     """The evaluation task of a run: its env id's registered arguments with the run's env_kwargs on top."""
     from segway_gym.envs import registration
 
-    if config["env_id"] in registration.ENV_IDS:
+    if config["env_id"] in registration.ENV_IDS + registration.TWO_WHEEL_ENV_IDS:
         return registration.env_kwargs(config["env_id"], config["env_kwargs"])
     return dict(config["env_kwargs"])
 

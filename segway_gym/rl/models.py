@@ -109,8 +109,10 @@ def run_config(path: Path) -> dict | None:
     return runs.load_config(run_dir) if run_dir is not None else None
 
 
-def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trust_pickle: bool = False) -> SB3Policy:
-    """An SB3 model and its own VecNormalize statistics as a batch policy, its spaces checked against the env.
+def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trust_pickle: bool = False,
+               env_id: str | None = None) -> SB3Policy:
+    """An SB3 model and its own VecNormalize statistics as a batch policy, its spaces checked against the env:
+    the task ``env_kwargs`` of ``env_id``'s family (planar by default, or two-wheeled).
 
     By default nothing is unpickled (the module docstring says how); ``trust_pickle`` loads with SB3 instead.
     PolicyError, naming the file, for what cannot be loaded that way.
@@ -121,7 +123,7 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
     normalises = normalises_observations(path)
     from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
-    probe = SegwaySB3VecEnv(num_envs=1, **env_kwargs)
+    probe = SegwaySB3VecEnv(num_envs=1, env_id=env_id, **env_kwargs)
     data = zip_json(path)
     check_spaces(path, box_of(data.get("observation_space"), "observation space", path),
                  box_of(data.get("action_space"), "action space", path), probe)  # before anything is loaded
@@ -152,7 +154,7 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
 def check_spaces(path: Path, observation_space, action_space, env) -> None:
     """A model's spaces against the env's: it may read the first columns of a longer observation, not more."""
     size, env_size = observation_space.shape, env.observation_space.shape
-    if len(size) != 1 or not 4 <= size[0] <= env_size[0]:
+    if len(size) != 1 or not 4 <= size[0] <= env_size[0] or (action_space.shape == (2,) and size != env_size):
         raise PolicyError(f"{path}: the model observes shape {size}, the env gives {env_size} "
                           f"(a model may read the first columns of a longer observation, not more)")
     if action_space.shape != env.action_space.shape:

@@ -1,10 +1,11 @@
-"""An SB3 VecEnv over SegwayVectorEnv: many envs at the cost of one, no subprocesses.
+"""An SB3 VecEnv over a native batch (SegwayVectorEnv, TwoWheelVectorEnv): many envs at the cost of one.
 
 Needs stable-baselines3 (``pip install "segway-gym[train]"``)::
 
     from segway_gym.rl.sb3 import SegwaySB3VecEnv
     venv = SegwaySB3VecEnv(num_envs=16, seed=0)
     model = stable_baselines3.PPO("MlpPolicy", venv)
+    turning = SegwaySB3VecEnv(num_envs=16, seed=0, env_id="SegwayPath-v0", goal="path")
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from segway_gym.envs.registration import batch_class
 from segway_gym.envs.task import PARAMS_INFO
-from segway_gym.envs.vector import SegwayVectorEnv
 
 
 def _per_env(info: dict, num_envs: int) -> list[dict[str, Any]]:
@@ -35,7 +36,9 @@ def _per_env(info: dict, num_envs: int) -> list[dict[str, Any]]:
 
 
 class SegwaySB3VecEnv(VecEnv):
-    """SB3's VecEnv semantics over one :class:`SegwayVectorEnv`.
+    """SB3's VecEnv semantics over one native batch: ``env_id``'s
+    (:func:`~segway_gym.envs.registration.batch_class`; the planar :class:`~segway_gym.envs.SegwayVectorEnv` by
+    default), built with ``env_kwargs`` (the task's arguments: the id's registered ones are not added here).
 
     SB3 resets an env in the same step that ends it: the returned observation
     is the new start, ``infos[i]["terminal_observation"]`` the last one, and
@@ -44,8 +47,8 @@ class SegwaySB3VecEnv(VecEnv):
     takes effect at the next ``reset()``, as for SB3's own VecEnvs.
     """
 
-    def __init__(self, num_envs: int = 1, seed: int | None = None, **env_kwargs: Any):
-        self.venv = SegwayVectorEnv(num_envs=num_envs, **env_kwargs)
+    def __init__(self, num_envs: int = 1, seed: int | None = None, env_id: str | None = None, **env_kwargs: Any):
+        self.venv = batch_class(env_id)(num_envs=num_envs, **env_kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self.render_mode = self.venv.render_mode
         self._seed = seed
