@@ -1,6 +1,7 @@
 """Steps/s of a Segway env against CartPole-v1, both through gym.make, in one process.
 
     python bench/bench_single_env.py [--rounds 9] [--steps 20000] [--env SegwayRobust-v0]
+    python bench/bench_single_env.py --env SegwayPath-v0   # two-wheeled: the same small torque on each wheel
 
 Rounds alternate between the two envs so that machine noise hits both alike;
 the figure to quote is the median of the per-round ratios. Both envs step with
@@ -33,13 +34,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--env", default="Segway-v0", choices=segway_gym.ENV_IDS)
+    parser.add_argument("--env", default="Segway-v0", choices=segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS)
     args = parser.parse_args()
 
     segway = gym.make(args.env)
     cartpole = gym.make("CartPole-v1")
     # A small constant torque: the Segway falls and resets now and then, like CartPole does.
-    segway_action = np.array([0.05], dtype=np.float32)
+    segway_action = np.full(segway.action_space.shape, 0.05, dtype=np.float32)
     steps_per_second(segway, segway_action, 1000, 0)  # warm-up (and the env checker's first step)
     steps_per_second(cartpole, 1, 1000, 0)
 

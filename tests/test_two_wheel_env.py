@@ -382,7 +382,9 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     assert evaluate.main(["lqr", "zero", "--env", "SegwayPath-v0", "--episodes", "4", "--out", str(out)]) == 0
     results = json.loads((out / "results.json").read_text())
     assert results["policies"]["lqr"]["success_rate"] == 1.0 and results["policies"]["zero"]["success_rate"] == 0.0
-    assert results["policies"]["lqr"]["mean_progress"] > 8.0
+    lqr = results["policies"]["lqr"]
+    assert lqr["mean_progress"] > 8.0 and 0 < lqr["rms_cross_track"] < lqr["max_cross_track"] < 0.5
+    assert 0 < lqr["rms_heading_error"] < 0.2 and math.isnan(lqr["rms_yaw_rate_error"])
     assert {"results.md", "floor.png"} <= {p.name for p in out.iterdir()}
     capsys.readouterr()
     assert evaluate.main(["runs/x/best_model.zip", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2

@@ -18,13 +18,15 @@ from segway_gym.envs.task import MAX_EPISODE_STEPS
 from segway_gym.envs.two_wheel_vector import TwoWheelVectorEnv
 
 METRICS = ("success_rate", "mean_return", "mean_cost", "rms_tilt", "rms_speed_error", "rms_yaw_rate_error",
-           "rms_cross_track", "mean_progress", "rms_torque")
-"""The columns of the table; the yaw-rate error is the riding task's, the cross-track error and the progress
-(m along the path) the path task's (NaN for the other)."""
+           "rms_cross_track", "max_cross_track", "rms_heading_error", "mean_progress", "rms_torque")
+"""The columns of the table; the yaw-rate error is the riding task's, the cross-track and heading errors and the
+progress (m along the path at the episode's end) the path task's (NaN for the other). RMS over every step of
+every episode; the max is the largest |cross-track error| of any step."""
 
 HEADERS = {"success_rate": "success", "mean_return": "return", "mean_cost": "cost / step", "rms_tilt": "rms pitch",
            "rms_speed_error": "rms speed err", "rms_yaw_rate_error": "rms yaw-rate err",
-           "rms_cross_track": "rms cross-track", "mean_progress": "progress (m)", "rms_torque": "rms torque"}
+           "rms_cross_track": "rms cross-track", "max_cross_track": "max cross-track",
+           "rms_heading_error": "rms heading err", "mean_progress": "progress (m)", "rms_torque": "rms torque"}
 
 
 @dataclass
@@ -40,6 +42,7 @@ class FloorRollouts:
     speed_error: np.ndarray
     yaw_rate_error: np.ndarray
     cross_track: np.ndarray
+    heading_error: np.ndarray
     torque: np.ndarray  # N·m, the root mean square of the two wheels'
     progress: np.ndarray  # (episodes,): m along the path at the end
     lengths: np.ndarray
@@ -55,8 +58,9 @@ def rollout(policy, env_kwargs: dict, episodes: int, seed: int, max_steps: int =
         policy.reset(episodes)
     task = envs.task
     records = {name: np.full((episodes, max_steps), np.nan) for name in
-               ("x", "y", "pitch", "reward", "cost", "speed_error", "yaw_rate_error", "cross_track", "torque")}
-    paths = None if task.goal == "ride" else envs._path.copy()
+               ("x", "y", "pitch", "reward", "cost", "speed_error", "yaw_rate_error", "cross_track", "heading_error",
+                "torque")}
+    paths = envs.paths
     alive = np.ones(episodes, dtype=bool)
     lengths = np.full(episodes, max_steps)
     progress = np.zeros(episodes)
@@ -70,7 +74,7 @@ def rollout(policy, env_kwargs: dict, episodes: int, seed: int, max_steps: int =
             values["yaw_rate_error"] = state[:, 5] - info["yaw_rate_command"]
         else:
             values["speed_error"] = state[:, 4] - task.path.path_speed
-            values["cross_track"] = obs[:, 4]
+            values["cross_track"], values["heading_error"] = obs[:, 4], obs[:, 5]
             progress[alive] = info["progress"][alive]
         for name, value in values.items():
             records[name][alive, step] = value[alive]
@@ -94,6 +98,8 @@ def summarize(rollouts: FloorRollouts) -> dict[str, float]:
             "rms_tilt": _rms(rollouts.pitch), "rms_speed_error": _rms(rollouts.speed_error),
             "rms_yaw_rate_error": _rms(rollouts.yaw_rate_error) if riding else float("nan"),
             "rms_cross_track": float("nan") if riding else _rms(rollouts.cross_track),
+            "max_cross_track": float("nan") if riding else float(np.nanmax(np.abs(rollouts.cross_track))),
+            "rms_heading_error": float("nan") if riding else _rms(rollouts.heading_error),
             "mean_progress": float("nan") if riding else float(rollouts.progress.mean()),
             "rms_torque": _rms(rollouts.torque)}
 

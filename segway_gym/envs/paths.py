@@ -138,14 +138,21 @@ def in_frame(dx, dy, heading, cos, sin):
     return dx * c + dy * s, dy * c - dx * s
 
 
+def _gather(paths: np.ndarray, index: np.ndarray, column: int) -> np.ndarray:
+    """``paths[i, index[i, ...], column]`` for each row i, by flat indices: a third of the time of numpy's
+    fancy indexing over the three axes."""
+    count, points = paths.shape[:2]
+    rows = np.arange(count).reshape((count,) + (1,) * (index.ndim - 1))
+    return np.ravel(paths).take((rows * points + index) * 3 + column)
+
+
 def nearest(paths: np.ndarray, index: np.ndarray, x, y, window: tuple[int, int]) -> np.ndarray:
     """The index of each env's path point nearest to (x, y), among ``index + range(*window)`` (clipped to the
     path; :meth:`PathModel.window`)."""
     count, points = paths.shape[:2]
     window = np.clip(index[:, None] + np.arange(*window)[None, :], 0, points - 1)
-    rows = np.arange(count)[:, None]
-    dx = paths[rows, window, 0] - np.reshape(x, (count, 1))
-    dy = paths[rows, window, 1] - np.reshape(y, (count, 1))
+    dx = _gather(paths, window, 0) - np.reshape(x, (count, 1))
+    dy = _gather(paths, window, 1) - np.reshape(y, (count, 1))
     return window[np.arange(count), np.argmin(dx * dx + dy * dy, axis=1)]
 
 
@@ -154,16 +161,15 @@ def errors(paths: np.ndarray, index: np.ndarray, x, y, heading, model: PathModel
     m, rad, m along the path (to the foot of the perpendicular), and (count, 2·len(lookahead)) of the
     lookahead points' (forward, left) in the machine's frame (m)."""
     count, points = paths.shape[:2]
-    rows = np.arange(count)
     x, y, heading = (np.reshape(np.asarray(v, dtype=np.float64), count) for v in (x, y, heading))
-    point = paths[rows, index]
-    along, cross_track = in_frame(x - point[:, 0], y - point[:, 1], point[:, 2], np.cos, np.sin)
+    px, py, path_heading = (_gather(paths, index, column) for column in range(3))
+    along, cross_track = in_frame(x - px, y - py, path_heading, np.cos, np.sin)
     ahead_index = np.minimum(index[:, None] + model.lookahead_steps[None, :], points - 1)
     ahead = np.empty((count, 2 * len(model.lookahead)))
-    ahead[:, 0::2], ahead[:, 1::2] = in_frame(paths[rows[:, None], ahead_index, 0] - x[:, None],
-                                              paths[rows[:, None], ahead_index, 1] - y[:, None],
+    ahead[:, 0::2], ahead[:, 1::2] = in_frame(_gather(paths, ahead_index, 0) - x[:, None],
+                                              _gather(paths, ahead_index, 1) - y[:, None],
                                               heading[:, None], np.cos, np.sin)
-    return cross_track, wrap_angle(heading - point[:, 2]), index * model.path_spacing + along, ahead
+    return cross_track, wrap_angle(heading - path_heading), index * model.path_spacing + along, ahead
 
 
 def follow(path: np.ndarray, index: int, x: float, y: float, heading: float, window: tuple[int, int],

@@ -88,6 +88,11 @@ class TwoWheelVectorEnv(VectorEnv):
         return self.task.params
 
     @property
+    def paths(self) -> np.ndarray | None:
+        """Each env's path of its episode (num_envs, points, 3): x, y (m), heading (rad); None riding."""
+        return None if self._path is None else self._path.copy()
+
+    @property
     def dt(self) -> float:
         return self.task.dt
 

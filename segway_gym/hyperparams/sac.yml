@@ -54,6 +54,27 @@ SegwayVelocity-v0:
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 500}
   gamma: 0.995
 
+# The two-wheeled envs: a plain MlpPolicy (no mirror actor: ppo.yml says why), no wrappers (the
+# batch takes none), raw observations, full 10 s episodes. A first configuration, not tuned.
+SegwayTurn-v0: &sac_two_wheel
+  n_timesteps: 3.0e+5
+  n_envs: 4
+  policy: MlpPolicy
+  normalize: false
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"
+  learning_rate: 1.0e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 1000
+  gamma: 0.99
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+
+SegwayPath-v0:
+  <<: *sac_two_wheel
+
 # train.py's own settings, which RL Zoo does not read (it evaluates every 10k steps by default;
 # pass --eval-freq 2000 to rl_zoo3.train for the same).
 train.py:
@@ -65,6 +86,10 @@ train.py:
   SegwayVelocity-v0:
     eval_freq: 10000
     train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
+  SegwayTurn-v0: &sac_two_wheel_training
+    eval_freq: 10000
+    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0}  # as PPO's (ppo.yml explains why)
+  SegwayPath-v0: *sac_two_wheel_training
 
 # tune.py's search space (see ppo.yml for the format), centred on the configuration above.
 search:

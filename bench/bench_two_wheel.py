@@ -1,0 +1,59 @@
+"""Env-steps/s of the two-wheeled batch (SegwayTurn-v0, SegwayPath-v0) against CartPoleVectorEnv and the planar
+batch on its numpy backend, in one process.
+
+    python bench/bench_two_wheel.py [--sizes 1 64 1024 4096] [--rounds 5] [--seconds 0.5]
+
+The envs run in alternating rounds so that machine noise hits them alike; the figures are medians over the
+rounds, each ratio the median of the per-round ratios (time per env-step relative to CartPoleVectorEnv's:
+higher is slower). The two-wheeled batch has a numpy backend only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+from segway_gym import SegwayVectorEnv, TwoWheelVectorEnv
+
+
+def rate(step, n: int, seconds: float) -> float:
+    step()  # warm-up
+    count, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        step()
+        count += 1
+    return count * n / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--seconds", type=float, default=0.5, help="per measurement")
+    args = parser.parse_args()
+    print(f"{'N':>6} {'CartPole':>12} {'planar numpy':>13} {'Turn':>12} {'Path':>12}   time per step vs CartPole: "
+          f"planar, Turn, Path")
+    for n in args.sizes:
+        envs = {"cartpole": CartPoleVectorEnv(num_envs=n), "planar": SegwayVectorEnv(n, backend="numpy"),
+                "turn": TwoWheelVectorEnv(n, goal="ride"), "path": TwoWheelVectorEnv(n, goal="path")}
+        actions = {"cartpole": np.ones(n, dtype=np.int64), "planar": np.full((n, 1), 0.05, dtype=np.float32),
+                   "turn": np.full((n, 2), 0.05, dtype=np.float32), "path": np.full((n, 2), 0.05, dtype=np.float32)}
+        for env in envs.values():
+            env.reset(seed=0)
+        results = {name: [] for name in envs}
+        for _ in range(args.rounds):
+            for name, env in envs.items():
+                results[name].append(rate(lambda e=env, a=actions[name]: e.step(a), n, args.seconds))
+        med = {name: statistics.median(values) for name, values in results.items()}
+        slower = [statistics.median(c / x for c, x in zip(results["cartpole"], results[name], strict=True))
+                  for name in ("planar", "turn", "path")]
+        print(f"{n:>6} {med['cartpole']:>12,.0f} {med['planar']:>13,.0f} {med['turn']:>12,.0f} {med['path']:>12,.0f}"
+              f"   {slower[0]:.1f}x, {slower[1]:.1f}x, {slower[2]:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
