@@ -78,6 +78,18 @@ def load_exported(spec: str, env_id: str | None = None):
     return policy, meta.get("env_id"), dict(meta.get("env_kwargs") or {})
 
 
+def policy_task(spec: str, algo: str | None = None, env_id: str | None = None):
+    """(the loaded policy or None, its env id, its env kwargs) of a policy file: an export or a shipped agent is
+    loaded (it carries its task); an SB3 .zip only read for its run's settings (None: it loads on a task)."""
+    if spec.startswith(PREFIX) or Path(spec).suffix in LOADABLE:
+        return load_exported(spec, env_id)
+    from segway_gym.rl import models
+
+    models.check_model_file(spec)
+    _, run_env_id, kwargs = models.model_settings(Path(spec), algo)
+    return None, run_env_id, kwargs
+
+
 def resolve(specs: list[str], cli_kwargs: dict | None = None, algo: str | None = None, seed: int = 0,
             env_id: str | None = None, trust_pickle: bool = False) -> Resolved:
     """The policies of the POLICY arguments ``specs``, on one task: ``env_id`` (a registered id) with
@@ -96,13 +108,9 @@ def resolve(specs: list[str], cli_kwargs: dict | None = None, algo: str | None =
     exported = {}  # exported policies are loaded once: they carry their own task
     tasks = {}
     for spec in file_specs:
-        if spec.startswith(PREFIX) or Path(spec).suffix in LOADABLE:
-            exported[spec], run_env_id, kwargs = load_exported(spec, env_id)
-        else:
-            from segway_gym.rl import models
-
-            models.check_model_file(spec)
-            _, run_env_id, kwargs = models.model_settings(Path(spec), algo)
+        policy, run_env_id, kwargs = policy_task(spec, algo, env_id)
+        if policy is not None:
+            exported[spec] = policy
         # Policies are scored on the task they were trained on, unless the caller says otherwise; policies of
         # different tasks cannot share one table.
         tasks.setdefault((run_env_id or env_id, repr(sorted(kwargs.items()))), (spec, run_env_id, kwargs))

@@ -70,7 +70,7 @@ def observations(n=10_000, seed=0):
     return np.random.default_rng(seed).normal(size=(n, 4)) * [0.6, 0.4, 2.0, 4.0]
 
 
-def compile_c(source: Path):
+def compile_c(source: Path, actions: int = 1):
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         pytest.skip("no C compiler")
@@ -83,7 +83,7 @@ def compile_c(source: Path):
 
     def policy(obs):
         obs = np.ascontiguousarray(obs, dtype=np.float32)
-        out = np.zeros((len(obs), 1), dtype=np.float32)
+        out = np.zeros((len(obs), actions), dtype=np.float32)
         for row, action in zip(obs, out, strict=True):
             function(row.ctypes.data_as(pointer), action.ctypes.data_as(pointer))
         return out

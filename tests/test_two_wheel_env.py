@@ -391,7 +391,10 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     assert capsys.readouterr().err == "evaluate.py: error: runs/x/best_model.zip: no such model file\n"
     assert evaluate.main(["pretrained:ppo", "pid", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "baselines lqr, zero and SB3 .zip models" in error and "'pid'" in error
+    assert error.count("\n") == 1 and "baselines lqr, zero and the policies trained on it" in error
+    assert "got 'pid'" in error
+    assert evaluate.main(["pretrained:Segway-v0/ppo", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
+    assert "pretrained:Segway-v0/ppo was trained on Segway-v0, not SegwayTurn-v0" in capsys.readouterr().err
     assert evaluate.main(["lqr", "--env", "SegwayTurn-v0", "--suite", "robust"]) == 2
 
 
@@ -432,3 +435,40 @@ def test_train_resume_and_evaluate_a_ppo_on_the_path(tmp_path):
     assert results["env_id"] == "SegwayPath-v0" and set(results["policies"]) == {"best_model", "lqr"}
     wrong = run_script("evaluate.py", run / "best_model.zip", "lqr", "--env", "SegwayTurn-v0", "--episodes", 2)
     assert wrong.returncode == 2 and "trained on SegwayPath-v0" in wrong.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_two_action_exports_equal_predict_in_every_format(algo, tmp_path):
+    """export.py's formats hold a policy of two actions: each equals SB3's predict to 1e-5, on random
+    observations and along episodes the exported policy drives."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    from segway_gym.export import load_policy, write
+    from segway_gym.rl.export import from_sb3
+    from segway_gym.rl.sb3 import SegwaySB3VecEnv
+    from tests.test_export import compile_c
+
+    torch.set_num_threads(1)
+    venv = SegwaySB3VecEnv(num_envs=4, seed=0, env_id="SegwayPath-v0", **TWO_WHEEL_DEFAULTS["SegwayPath-v0"])
+    model = (PPO("MlpPolicy", venv, n_steps=64, seed=0) if algo == "ppo"
+             else SAC("MlpPolicy", venv, learning_starts=50, seed=0))
+    model.learn(400)
+    policy = from_sb3(model, None, algo=algo, env_id="SegwayPath-v0", env_kwargs={})
+    assert (policy.observation_size, policy.action_size) == (14, 2)
+    formats = {"numpy": policy}
+    for suffix in (".npz", ".onnx", ".c"):
+        path = tmp_path / f"policy{suffix}"
+        write(policy, path)
+        formats[suffix] = compile_c(path, actions=2) if suffix == ".c" else load_policy(path)
+    obs = np.random.default_rng(0).normal(size=(2000, 14)).astype(np.float32) * 0.5
+    expected = model.predict(obs, deterministic=True)[0]
+    assert np.ptp(expected[:, 0] - expected[:, 1]) > 1e-3  # two different actions: the comparison means something
+    for name, exported in formats.items():
+        np.testing.assert_allclose(exported(obs), expected, rtol=0, atol=1e-5, err_msg=name)
+    state = venv.reset()
+    for _ in range(200):
+        actions = formats[".c"](state)
+        np.testing.assert_allclose(actions, model.predict(state, deterministic=True)[0], rtol=0, atol=1e-5)
+        state, *_ = venv.step(actions)

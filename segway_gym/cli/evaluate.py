@@ -110,16 +110,14 @@ def evaluate(args) -> dict:
 
 
 def task_of(args) -> str | None:
-    """The env id the table is on: --env, else the run of the first SB3 model given (None: the default)."""
+    """The env id the table is on: --env, else the task of the first learned policy given (None: the default)."""
     if args.env is not None:
         return args.env
-    from segway_gym.policies import PREFIX, is_policy_file
+    from segway_gym.policies import is_policy_file, policy_task
 
     for spec in args.policies:
-        if is_policy_file(spec) and not spec.startswith(PREFIX) and Path(spec).suffix == ".zip":
-            from segway_gym.rl import models
-
-            return models.model_settings(Path(spec), args.algo)[1]
+        if is_policy_file(spec):
+            return policy_task(spec, args.algo)[1]
     return None
 
 
@@ -130,34 +128,45 @@ def is_two_wheel(env_id: str | None) -> bool:
 
 
 def evaluate_two_wheel(args, overrides: dict) -> dict:
-    """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines and SB3 models trained
-    on them, on the same episodes."""
+    """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines and the policies trained
+    on them (SB3 models, exports, shipped agents), on the same episodes."""
     from segway_gym.control import two_wheel_evaluation
     from segway_gym.control.two_wheel_control import TWO_WHEEL_BASELINES, two_wheel_baseline
     from segway_gym.envs.registration import env_kwargs
-    from segway_gym.policies import policy_name
+    from segway_gym.envs.two_wheel_task import TwoWheelTask
+    from segway_gym.policies import is_policy_file, policy_name, policy_task
 
     env_id = task_of(args)
     if args.suite:
         raise ValueError(f"--suite robust serves the planar envs; {env_id} has no robust models yet")
-    zips = [spec for spec in args.policies if spec.endswith(".zip")]
-    unknown = [spec for spec in args.policies if spec not in TWO_WHEEL_BASELINES and spec not in zips]
+    files = [spec for spec in args.policies if is_policy_file(spec)]
+    unknown = [spec for spec in args.policies if spec not in TWO_WHEEL_BASELINES and spec not in files]
     if unknown:
-        raise PolicyError(f"{env_id} is evaluated with the baselines {', '.join(TWO_WHEEL_BASELINES)} and SB3 .zip "
-                          f"models trained on it (exports and shipped agents of it do not exist yet), got "
+        raise PolicyError(f"{env_id} is evaluated with the baselines {', '.join(TWO_WHEEL_BASELINES)} and the "
+                          f"policies trained on it (.zip, .npz, .onnx, pretrained:), got "
                           f"{', '.join(map(repr, unknown))}")
-    saved = {}
-    if zips:
-        from segway_gym.rl import models
-
-        _, run_env_id, saved = models.model_settings(Path(zips[0]), args.algo)
+    exported, saved = {}, None
+    for spec in files:
+        policy, run_env_id, kwargs = policy_task(spec, args.algo, env_id)
         if run_env_id is not None and run_env_id != env_id:
-            raise PolicyError(f"{zips[0]} was trained on {run_env_id}, not {env_id}")
-    kwargs = env_kwargs(env_id, {**saved, **overrides})
+            raise PolicyError(f"{spec} was trained on {run_env_id}, not {env_id}")
+        if policy is not None:
+            exported[spec] = policy
+        saved = kwargs if saved is None else saved
+    kwargs = env_kwargs(env_id, {**(saved or {}), **overrides})
+    size = TwoWheelTask.from_kwargs(**kwargs).observation_space().shape[0]
+    stems = [Path(spec).stem for spec in files if not spec.startswith("pretrained:")]
+    clashing = {stem for stem in stems if stems.count(stem) > 1}
     chosen = {}
     for spec in args.policies:
-        name = policy_name(spec, set(chosen))
-        if spec in zips:
+        name = policy_name(spec, set(chosen), clashing)
+        if spec in exported:
+            policy = exported[spec]
+            if (policy.observation_size, policy.action_size) != (size, 2):
+                raise PolicyError(f"{spec}: the policy maps {policy.observation_size} observations to "
+                                  f"{policy.action_size} actions, {env_id} has {size} and 2")
+            chosen[name] = policy
+        elif spec in files:
             from segway_gym.rl import models
 
             chosen[name] = models.load_model(spec, kwargs, args.algo, args.trust_pickle, env_id=env_id)

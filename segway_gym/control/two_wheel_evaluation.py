@@ -112,6 +112,16 @@ def evaluate(policies: dict, env_id: str, env_kwargs: dict, episodes: int, seed:
     return results, rollouts
 
 
+def score_against_lqr(policy, env_kwargs: dict, episodes: int, seed: int) -> dict[str, float]:
+    """:func:`summarize` of ``policy`` on ``episodes`` episodes seeded by ``seed``, with its ratios to the
+    two-wheeled LQR on the same episodes (the planar :func:`~segway_gym.control.evaluation.add_lqr_ratios`)."""
+    from segway_gym.control.evaluation import add_lqr_ratios
+    from segway_gym.control.two_wheel_control import two_wheel_baseline
+
+    lqr = summarize(rollout(two_wheel_baseline("lqr", env_kwargs), env_kwargs, episodes, seed))
+    return add_lqr_ratios(summarize(rollout(policy, env_kwargs, episodes, seed)), lqr)
+
+
 def shown_metrics(results: dict) -> list[str]:
     """The metrics of the results' task (those that are not NaN for every policy)."""
     values = list(results["policies"].values())

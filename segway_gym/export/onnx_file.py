@@ -111,6 +111,8 @@ class OnnxPolicy:
             raise ExportError(f"{path}: a policy takes one (n, obs) input and gives (n, act) actions")
         self.input_name, self.output_name = inputs[0].name, outputs[0].name
         self.observation_size = int(inputs[0].shape[1])
+        width = outputs[0].shape[-1] if len(outputs[0].shape) == 2 else None
+        self.action_size = int(width) if isinstance(width, int) else 1  # exports give (n, act); old ones 1 motor
         props = self.session.get_modelmeta().custom_metadata_map
         try:
             self.metadata = json.loads(props[METADATA_KEY]) if METADATA_KEY in props else {}

@@ -145,8 +145,9 @@ def export_model(model_path: str | Path, out: str | Path, algo: str | None = Non
     model_path = Path(model_path)
     algo, env_id, env_kwargs = models.model_settings(model_path, algo)
     env_id = env_id or registration.DEFAULT_ENV_ID
-    task = registration.env_kwargs(env_id, env_kwargs) if env_id in registration.ENV_IDS else env_kwargs
-    loaded = models.load_model(model_path, task, algo, trust_pickle)
+    known = env_id in registration.ENV_IDS + registration.TWO_WHEEL_ENV_IDS
+    task = registration.env_kwargs(env_id, env_kwargs) if known else env_kwargs
+    loaded = models.load_model(model_path, task, algo, trust_pickle, env_id=env_id)
     digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
     policy = from_sb3(loaded.policy, loaded.obs_normalizer, algo=algo, env_id=env_id, env_kwargs=env_kwargs,
                       source={"model": model_path.name, "sha256": digest},

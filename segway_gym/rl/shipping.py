@@ -17,11 +17,13 @@ import tempfile
 from pathlib import Path
 
 from segway_gym import pretrained
+from segway_gym.control.benchmark import scorer
 from segway_gym.rl import models, runs
 from segway_gym.rl.config import source_commit
 
 REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr", "rms_tilt",
             "max_abs_x", "settling_time")
+"""What the manifest records of a planar agent's evaluation (a two-wheeled one's: benchmark.TWO_WHEEL_REPORTED)."""
 CHECK_MARGIN = 0.05
 """How much dearer than when it shipped (relative cost to LQR) the check lets an agent become."""
 
@@ -60,7 +62,6 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
          check_episodes: int = 20, check_seed: int = 1, name: str | None = None) -> dict:
     """Export ``model_path`` into the package as ``name`` (the algorithm's by default), measure it and write
     its manifest entry; returns the entry."""
-    from segway_gym.control.evaluation import score_against_lqr
     from segway_gym.envs import registration
     from segway_gym.rl.export import export_model
 
@@ -77,6 +78,7 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
         policy, _ = export_model(model_path, Path(folder) / "policy.npz", algo)
     env_id = policy.metadata["env_id"]
     task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
+    score_against_lqr, reported = scorer(env_id, REPORTED)
     figures = score_against_lqr(policy, task, episodes, seed)
     check = score_against_lqr(policy, task, check_episodes, check_seed)
     relative = Path(env_id) / f"{name}.npz"
@@ -89,7 +91,7 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
                      "hyperparams": hyperparams,
                      "commit": config.get("commit") or source_commit(),
                      "config": config.get("hyperparams"), "env_kwargs": config.get("env_kwargs") or {}},
-        "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in REPORTED}},
+        "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in reported}},
         "check": {"episodes": check_episodes, "seed": check_seed, "success_rate": check["success_rate"],
                   "cost_ratio_to_lqr": check["cost_ratio_to_lqr"],
                   "max_cost_ratio_to_lqr": check["cost_ratio_to_lqr"] * (1 + CHECK_MARGIN)},
