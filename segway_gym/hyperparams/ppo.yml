@@ -134,3 +134,13 @@ search:
     env_wrapper.ShapedReward.velocity_weight: {low: 0.03, high: 1.0, log: true}
   # Wide enough to hold the hand-tuned configuration that SegwayRobust-v0 still uses, too.
   SegwayRobust-v0: *ppo_search
+  # The two-wheeled envs have no wrappers to shape; the space is the algorithm's own.
+  SegwayTurn-v0: &ppo_two_wheel_search
+    learning_rate: {low: 3.0e-4, high: 3.0e-3, log: true, schedule: linear}
+    n_steps: {choices: [128, 256, 512]}
+    batch_size: {choices: [128, 256, 512]}
+    n_epochs: {choices: [5, 10, 20]}
+    gamma: {choices: [0.98, 0.99, 0.995]}
+    gae_lambda: {low: 0.9, high: 0.99}
+    policy_kwargs.log_std_init: {low: -1.5, high: 0.0}
+  SegwayPath-v0: *ppo_two_wheel_search
