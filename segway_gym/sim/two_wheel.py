@@ -176,19 +176,27 @@ def rk4_step(state, left_torque, right_torque, dt, machine: TwoWheelModel, sin=m
              push_x=0.0, push_y=0.0):
     """One classic fourth-order Runge–Kutta step of ``dt`` with the torques and push held.
 
-    (The planar model's :func:`~segway_gym.sim.physics.rk4_stages` is the same scheme written out for its
-    four states, which its compiled kernel needs; this one runs over any tuple of floats or arrays.)
+    The stages are written out over the seven components (a generator over them cost a third of the single
+    env's step); the planar model's :func:`~segway_gym.sim.physics.rk4_stages` is the same scheme for its four.
     """
-    def derivative(s):
-        return state_derivative(s, left_torque, right_torque, machine, sin, cos, push_x, push_y)
-
+    x, y, heading, pitch, speed, yaw_rate, pitch_rate = state
     half = 0.5 * dt
-    k1 = derivative(state)
-    k2 = derivative(tuple(s + half * k for s, k in zip(state, k1, strict=True)))
-    k3 = derivative(tuple(s + half * k for s, k in zip(state, k2, strict=True)))
-    k4 = derivative(tuple(s + dt * k for s, k in zip(state, k3, strict=True)))
+    a = state_derivative(state, left_torque, right_torque, machine, sin, cos, push_x, push_y)
+    b = state_derivative((x + half * a[0], y + half * a[1], heading + half * a[2], pitch + half * a[3],
+                          speed + half * a[4], yaw_rate + half * a[5], pitch_rate + half * a[6]),
+                         left_torque, right_torque, machine, sin, cos, push_x, push_y)
+    c = state_derivative((x + half * b[0], y + half * b[1], heading + half * b[2], pitch + half * b[3],
+                          speed + half * b[4], yaw_rate + half * b[5], pitch_rate + half * b[6]),
+                         left_torque, right_torque, machine, sin, cos, push_x, push_y)
+    d = state_derivative((x + dt * c[0], y + dt * c[1], heading + dt * c[2], pitch + dt * c[3],
+                          speed + dt * c[4], yaw_rate + dt * c[5], pitch_rate + dt * c[6]),
+                         left_torque, right_torque, machine, sin, cos, push_x, push_y)
     sixth = dt / 6.0
-    return tuple(s + sixth * (a + 2.0 * (b + c) + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True))
+    return (x + sixth * (a[0] + 2.0 * (b[0] + c[0]) + d[0]), y + sixth * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
+            heading + sixth * (a[2] + 2.0 * (b[2] + c[2]) + d[2]), pitch + sixth * (a[3] + 2.0 * (b[3] + c[3]) + d[3]),
+            speed + sixth * (a[4] + 2.0 * (b[4] + c[4]) + d[4]),
+            yaw_rate + sixth * (a[5] + 2.0 * (b[5] + c[5]) + d[5]),
+            pitch_rate + sixth * (a[6] + 2.0 * (b[6] + c[6]) + d[6]))
 
 
 def integrate(state, left_torque, right_torque, dt, substeps, machine: TwoWheelModel, sin=math.sin, cos=math.cos,
