@@ -115,7 +115,9 @@ def test_parse_python_dict_runs_no_code(text):
     ("policy:segway_gym.rl.symmetric.NoSuchPolicy", "no such class"),
     ("env_wrapper:[gymnasium.wrappers.ClipReward]", "batched env equals only"),
     ("env_wrapper:[{segway_gym.envs.wrappers.ShapedReward: {mass: 2}}]", "unexpected weight"),
-    ("frame_stack:4", "does not support"),
+    ("callback:my.Callback", "does not support"),
+    ("frame_stack:0", "frame_stack"),
+    ("frame_stack:65", "frame_stack must be at most 64"),
 ])
 def test_bad_zoo_settings_are_refused_in_one_line(override, message):
     key, _, value = override.partition(":")

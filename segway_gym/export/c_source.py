@@ -131,6 +131,9 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
     body.append("    }")
 
     note = json.dumps(summary, sort_keys=True).replace("*/", "* /")
+    n_stack = int(meta.get("frame_stack", 1) or 1)
+    stacked = (f": the last {n_stack} observations side by side, oldest first, zeros before an episode's first"
+               if n_stack > 1 else "")
     if n_act == 2:  # the two-wheeled envs: the same observation head, a torque per wheel
         columns = "pitch, pitch_rate, speed, yaw_rate, ..."
         actions = "the left and the right wheel's normalised torque (tau = a * max_torque)"
@@ -142,8 +145,9 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
 
 #define {macro}_OBS_SIZE {n_obs}
 #define {macro}_ACTION_SIZE {n_act}
+#define {macro}_FRAME_STACK {n_stack}
 
-/* obs: the raw observation [{columns}] ({macro}_OBS_SIZE floats);
+/* obs: the raw observation [{columns}] ({macro}_OBS_SIZE floats){stacked};
    action: {actions}. No allocation, no state. */
 void {function}(const float *obs, float *action);
 

@@ -85,6 +85,18 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
         raise ConfigError(f"env settings {env_kwargs}: {error}") from None
 
 
+def stack_frames(venv, hyperparams: dict):
+    """``venv`` under SB3's VecFrameStack of ``frame_stack`` observations (RL Zoo's key, applied as RL Zoo does:
+    over the normalised observations), or as it is without one: the history a policy with memory of its
+    readings sees (:class:`segway_gym.rl.models.SB3Policy` stacks alike in evaluation)."""
+    n_stack = hyperparams.get("frame_stack", 1)
+    if n_stack <= 1:
+        return venv
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    return VecFrameStack(venv, n_stack)
+
+
 def build(config: dict, folder: RunFolder, segment: int, checkpoint: Path | None = None):
     """(model, venv) for a config: fresh, or from a checkpoint (statistics and replay buffer with it)."""
     from stable_baselines3.common.vec_env import VecNormalize
@@ -100,6 +112,7 @@ def build(config: dict, folder: RunFolder, segment: int, checkpoint: Path | None
                 if not stats.is_file():
                     raise ConfigError(f"{checkpoint}: the run normalises observations but {stats.name} is missing")
                 venv = VecNormalize.load(str(stats), venv)
+            venv = stack_frames(venv, hp)
             model = cls.load(checkpoint, env=venv, device=config["device"])
             buffer = runs.replay_buffer_path(checkpoint)
             if hasattr(model, "load_replay_buffer"):
@@ -113,6 +126,7 @@ def build(config: dict, folder: RunFolder, segment: int, checkpoint: Path | None
         if normalize:
             venv = VecNormalize(venv, gamma=kwargs.get("gamma", 0.99), **(normalize if isinstance(normalize, dict)
                                                                           else {}))
+        venv = stack_frames(venv, hp)
         policy = resolve_policy(hp["policy"], config["algo"], normalize)
         model = cls(policy, venv, seed=config["seed"], device=config["device"],
                     tensorboard_log=str(folder.path / runs.TENSORBOARD), verbose=0, **kwargs)

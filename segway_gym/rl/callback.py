@@ -75,10 +75,9 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
 
         def vecnormalize(self):
             """The model's VecNormalize wrapper, or None where the run does not normalise."""
-            from stable_baselines3.common.vec_env import VecNormalize
+            from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_wrapper
 
-            env = self.model.get_env()
-            return env if isinstance(env, VecNormalize) else None
+            return unwrap_vec_wrapper(self.model.get_env(), VecNormalize)  # under a VecFrameStack, if any
 
         def _on_training_start(self) -> None:
             # learn() has just reset the training env, after __init__ ran the evaluations' batches once: whichever
@@ -134,7 +133,7 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
 
         def evaluate(self) -> dict:
             normalizer = self.vecnormalize()
-            policy = SB3Policy(self.model, normalizer)
+            policy = SB3Policy(self.model, normalizer, hp.get("frame_stack", 1))
             metrics = evaluation.add_lqr_ratios(self.measure(policy), self.lqr)
             if self.roa is not None:
                 metrics.update(self.roa.measure(policy))

@@ -101,9 +101,11 @@ def _actor(policy) -> tuple[object, list[tuple], str]:
     return extractor, layers, "tanh_rescale" if tanh else ("rescale" if policy.squash_output else "clip")
 
 
-def from_sb3(model, vecnormalize=None, **metadata) -> ExportedPolicy:
+def from_sb3(model, vecnormalize=None, frame_stack: int = 1, **metadata) -> ExportedPolicy:
     """The deterministic policy of an SB3 ``model`` or policy (with its VecNormalize statistics, if it used them:
-    a VecNormalize, or the arrays of :class:`segway_gym.rl.normalization.Normalization`)."""
+    a VecNormalize, or the arrays of :class:`segway_gym.rl.normalization.Normalization`). A policy trained on
+    ``frame_stack`` stacked observations exports as a function of the stacked input (the statistics, of one
+    observation, repeated for each), and says so in its metadata (:mod:`segway_gym.export.history`)."""
     from gymnasium import spaces
 
     policy = getattr(model, "policy", model)
@@ -122,9 +124,12 @@ def from_sb3(model, vecnormalize=None, **metadata) -> ExportedPolicy:
             raise ExportError("VecNormalize before an ErrorObservation extractor cannot be exported")
         if not np.all(scale == 1.0) and vecnormalize.clip_obs is not None:
             raise ExportError("VecNormalize's clipping before a ScaledObservation extractor cannot be exported")
-        offset = np.asarray(vecnormalize.obs_rms.mean, dtype=np.float64)
-        scale = scale * np.sqrt(np.asarray(vecnormalize.obs_rms.var, dtype=np.float64) + vecnormalize.epsilon)
+        offset = np.tile(np.asarray(vecnormalize.obs_rms.mean, dtype=np.float64), frame_stack)
+        scale = scale * np.tile(np.sqrt(np.asarray(vecnormalize.obs_rms.var, dtype=np.float64)
+                                        + vecnormalize.epsilon), frame_stack)
         clip = float(vecnormalize.clip_obs)
+    if frame_stack > 1:
+        metadata["frame_stack"] = int(frame_stack)
     space = policy.action_space
     return ExportedPolicy.from_layers(layers, offset=offset, scale=scale, clip=clip, postprocess=post,
                                       low=space.low.astype(np.float64), high=space.high.astype(np.float64),
@@ -149,7 +154,8 @@ def export_model(model_path: str | Path, out: str | Path, algo: str | None = Non
     task = registration.env_kwargs(env_id, env_kwargs) if known else env_kwargs
     loaded = models.load_model(model_path, task, algo, trust_pickle, env_id=env_id)
     digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
-    policy = from_sb3(loaded.policy, loaded.obs_normalizer, algo=algo, env_id=env_id, env_kwargs=env_kwargs,
+    policy = from_sb3(loaded.policy, loaded.obs_normalizer, loaded.frame_stack, algo=algo, env_id=env_id,
+                      env_kwargs=env_kwargs,
                       source={"model": model_path.name, "sha256": digest},
                       versions={"segway_gym": __version__,
                                 "stable_baselines3": stable_baselines3.__version__})

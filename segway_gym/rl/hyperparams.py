@@ -42,7 +42,7 @@ from segway_gym.sim.validation import importable_class
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
                "eval_roa", "eval_conditions", "eval_condition_episodes", "train_env_kwargs", "curriculum",
-               "env_wrapper", "env_kwargs", "noise_type", "noise_std")
+               "env_wrapper", "env_kwargs", "noise_type", "noise_std", "frame_stack")
 SCRIPT_SECTION = "train.py"
 """The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
 TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "eval_roa", "eval_conditions",
@@ -52,7 +52,9 @@ section."""
 SEARCH_SECTION = "search"
 """The top-level key that holds tune.py's search spaces, keyed by env id (segway_gym.rl.tuning)."""
 SECTIONS = (SCRIPT_SECTION, SEARCH_SECTION)
-UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs")
+UNSUPPORTED_ZOO_KEYS = ("callback", "vec_env_wrapper", "monitor_kwargs")
+FRAME_STACK_MAX = 64
+"""The most observations ``frame_stack`` may stack (RL Zoo's key: SB3's VecFrameStack over the training env)."""
 DEFAULTS = {"policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 1, "eval_freq": 10_000, "eval_episodes": 20,
             "checkpoint_freq": 50_000}
 """train.py's own settings where a hyperparameter file leaves them out."""
@@ -61,7 +63,7 @@ CONDITION_EPISODES = 50
 rates near LQR's 32-94% on the hard conditions need more than the 20 nominal evaluation episodes."""
 POSITIVE_INTS = ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "eval_condition_episodes", "checkpoint_freq",
                  "n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts", "gradient_steps",
-                 "policy_delay")
+                 "policy_delay", "frame_stack")
 SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
@@ -187,6 +189,8 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     for key in SCHEDULES:
         if key in hp:
             schedule(key, hp[key])
+    if hp.get("frame_stack", 1) > FRAME_STACK_MAX:
+        raise ConfigError(f"frame_stack must be at most {FRAME_STACK_MAX}, got {hp['frame_stack']}")
     if not isinstance(hp.get("eval_roa", False), bool):
         raise ConfigError(f"eval_roa must be true or false, got {hp['eval_roa']!r}")
     if hp.get("eval_conditions") is not None:

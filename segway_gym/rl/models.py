@@ -35,17 +35,34 @@ TRUST_HINT = "pass --trust-pickle to load it with SB3's pickle, if you trust the
 
 
 class SB3Policy:
-    """An SB3 policy (or a model's) as a batch policy: normalised observations, deterministic actions."""
+    """An SB3 policy (or a model's) as a batch policy: normalised observations, deterministic actions.
 
-    def __init__(self, policy, obs_normalizer=None):
+    With ``frame_stack`` > 1 (a run trained under VecFrameStack) it keeps the last observations of each env, as
+    the training env stacked them (:class:`segway_gym.export.history.StackedObservations`, after the
+    normalisation): ``reset(num_envs)`` starts new histories, as the evaluation does for every batch."""
+
+    def __init__(self, policy, obs_normalizer=None, frame_stack: int = 1):
+        from segway_gym.export.history import StackedObservations
+
         self.policy = getattr(policy, "policy", policy)  # a model's policy, or the policy itself
         self.obs_normalizer = obs_normalizer
-        self.observation_size = int(self.policy.observation_space.shape[0])  # the leading columns it was trained on
+        self.frame_stack = int(frame_stack)
+        # The leading columns of each observation it was trained on.
+        self.observation_size = int(self.policy.observation_space.shape[0]) // self.frame_stack
+        self.history = StackedObservations(self.frame_stack, self.observation_size) if self.frame_stack > 1 else None
+
+    def reset(self, num_envs: int) -> None:
+        if self.history is not None:
+            self.history.reset(num_envs)
 
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
+        if self.history is not None:
+            single = obs.ndim == 1
+            obs = self.history.push(np.atleast_2d(obs)[:, :self.observation_size])
+            obs = obs[0] if single else obs
         action, _ = self.policy.predict(obs, deterministic=True)
         return np.clip(action, -1.0, 1.0)
 
@@ -125,8 +142,9 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
 
     probe = SegwaySB3VecEnv(num_envs=1, env_id=env_id, **env_kwargs)
     data = zip_json(path)
+    frame_stack = int(((config or {}).get("hyperparams") or {}).get("frame_stack", 1) or 1)
     check_spaces(path, box_of(data.get("observation_space"), "observation space", path),
-                 box_of(data.get("action_space"), "action space", path), probe)  # before anything is loaded
+                 box_of(data.get("action_space"), "action space", path), probe, frame_stack)  # before loading
     if trust_pickle:
         policy, normalizer = _load_with_pickle(path, algo, config, normalises, probe)
     else:
@@ -147,13 +165,19 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
             from segway_gym.rl import normalization
 
             normalizer = normalization.load(arrays)
-    check_spaces(path, policy.observation_space, policy.action_space, probe)
-    return SB3Policy(policy, normalizer)
+    check_spaces(path, policy.observation_space, policy.action_space, probe, frame_stack)
+    return SB3Policy(policy, normalizer, frame_stack)
 
 
-def check_spaces(path: Path, observation_space, action_space, env) -> None:
-    """A model's spaces against the env's: it may read the first columns of a longer observation, not more."""
+def check_spaces(path: Path, observation_space, action_space, env, frame_stack: int = 1) -> None:
+    """A model's spaces against the env's: it may read the first columns of a longer observation, not more (of
+    each of the ``frame_stack`` observations a stacking model reads at once)."""
     size, env_size = observation_space.shape, env.observation_space.shape
+    if frame_stack > 1:
+        if len(size) != 1 or size[0] != frame_stack * env_size[0]:
+            raise PolicyError(f"{path}: the model observes shape {size}, {frame_stack} stacked observations of the "
+                              f"env's {env_size} would be ({frame_stack * env_size[0]},)")
+        size = env_size
     if len(size) != 1 or not 4 <= size[0] <= env_size[0] or (action_space.shape == (2,) and size != env_size):
         raise PolicyError(f"{path}: the model observes shape {size}, the env gives {env_size} "
                           f"(a model may read the first columns of a longer observation, not more)")
