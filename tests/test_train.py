@@ -344,6 +344,24 @@ def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_w
                                                 "eval_roa": True, "eval_freq": 2500}
 
 
+def test_the_history_config_is_the_robust_bias_config_with_a_history_of_eight_readings():
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION
+
+    robust = yaml.safe_load((HYPERPARAMS_DIR / "robust" / "ppo.yml").read_text())
+    history = yaml.safe_load((HYPERPARAMS_DIR / "history" / "ppo.yml").read_text())
+    entry, base = history["SegwayRobust-v0"], robust["SegwayRobust-v0"]
+    differ = {key for key in entry.keys() | base.keys() if entry.get(key) != base.get(key)}
+    assert differ == {"n_timesteps", "frame_stack"} and entry["frame_stack"] == 8
+    own, base_own = history[SCRIPT_SECTION]["SegwayRobust-v0"], robust[SCRIPT_SECTION]["SegwayRobust-v0"]
+    assert own["train_env_kwargs"]["reset_noise"] == base_own["train_env_kwargs"]["reset_noise"]
+    from segway_gym.control.suite import conditions_named
+    from segway_gym.envs.registration import ROBUST_DEFAULTS
+
+    heavy = conditions_named(["robust_sensor_30"])[0].env_kwargs_on(ROBUST_DEFAULTS)
+    for key in ("obs_noise", "tilt_bias", "position_resolution"):  # the suite's cell, as it is
+        assert own["train_env_kwargs"][key] == pytest.approx(heavy[key]), key
+
+
 def test_the_robust_bias_config_is_the_packaged_robust_config_with_its_changes_named():
     from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION, load_hyperparams
 

@@ -3,7 +3,7 @@
 # larger alive bonus and training starts across the track, and with its best model chosen on two of
 # the robustness suite's conditions. An RL Baselines3 Zoo config too (RL Zoo ignores the train.py
 # section, and with it the wide starts):
-#   python train.py --algo ppo --hyperparams segway_gym/hyperparams/robust/ppo.yml --out runs/ppo_robust
+#   python train.py --algo ppo --env SegwayRobust-v0 --hyperparams segway_gym/hyperparams/robust/ppo.yml --out runs/ppo_robust
 SegwayRobust-v0:
   n_timesteps: 3.0e+5
   n_envs: 8
