@@ -12,21 +12,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 import numpy as np
+from bench_vector import rate  # a sibling script: python bench/bench_two_wheel.py puts bench/ on the path
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 from segway_gym import SegwayVectorEnv, TwoWheelVectorEnv
-
-
-def rate(step, n: int, seconds: float) -> float:
-    step()  # warm-up
-    count, start = 0, time.perf_counter()
-    while (elapsed := time.perf_counter() - start) < seconds:
-        step()
-        count += 1
-    return count * n / elapsed
 
 
 def main() -> None:

@@ -111,7 +111,6 @@ def write_plots(rollouts: dict[str, Rollouts], maps: dict, out: Path) -> list[st
 def write_videos(policies: dict, env_kwargs: dict, start, out: Path, every: int = 4) -> list[str]:
     """A GIF of one episode from ``start`` per policy, every ``every``-th frame (25 fps at the default dt)."""
     import gymnasium as gym
-    import imageio.v2 as imageio
 
     from segway_gym.envs.segway import SegwayEnv
 
@@ -119,20 +118,28 @@ def write_videos(policies: dict, env_kwargs: dict, start, out: Path, every: int 
     for name, policy in policies.items():
         env = gym.wrappers.TimeLimit(SegwayEnv(render_mode="rgb_array", **env_kwargs), MAX_EPISODE_STEPS)
         obs, _ = env.reset(seed=0, options={"state": start})
-        if hasattr(policy, "reset"):
-            policy.reset(1)
-        columns = getattr(policy, "observation_size", len(obs))
-        frames = [env.render()]
-        for step in range(1, env.spec.max_episode_steps + 1):
-            obs, _, terminated, truncated, _ = env.step(policy(obs[None, :columns])[0])
-            if step % every == 0 or terminated or truncated:
-                frames.append(env.render())
-            if terminated or truncated:
-                break
-        env.close()
-        imageio.mimsave(out / f"video_{name}.gif", frames, duration=every * env.unwrapped.dt, loop=0)
+        write_gif(env, obs, policy, out / f"video_{name}.gif", every)
         written.append(f"video_{name}.gif")
     return written
+
+
+def write_gif(env, obs, policy, path: Path, every: int = 4) -> None:
+    """The episode ``policy`` rides from ``obs`` (``env`` just reset, with a TimeLimit and ``rgb_array``
+    rendering) as a GIF at ``path``, every ``every``-th frame and the last; closes ``env``."""
+    import imageio.v2 as imageio
+
+    if hasattr(policy, "reset"):
+        policy.reset(1)
+    columns = getattr(policy, "observation_size", len(obs))
+    frames = [env.render()]
+    for step in range(1, env.spec.max_episode_steps + 1):
+        obs, _, terminated, truncated, _ = env.step(policy(obs[None, :columns])[0])
+        if step % every == 0 or terminated or truncated:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    env.close()
+    imageio.mimsave(path, frames, duration=every * env.unwrapped.dt, loop=0)
 
 
 def suite_policies(policies: dict, specs: list[str]) -> dict:

@@ -204,24 +204,16 @@ def floor_plot(rollouts: dict, path: Path, episodes: int = 4) -> None:
 
 
 def write_videos(policies: dict, env_id: str, env_kwargs: dict, seed: int, out: Path, every: int = 4) -> list[str]:
-    """A GIF of episode 0 (the env seeded with ``seed``) per policy, every ``every``-th frame."""
+    """A GIF of episode 0 (the env seeded with ``seed``: the batch's first episode) per policy, every
+    ``every``-th frame (:func:`segway_gym.control.benchmark.write_gif`)."""
     import gymnasium as gym
-    import imageio.v2 as imageio
+
+    from segway_gym.control.benchmark import write_gif
 
     written = []
     for name, policy in policies.items():
         env = gym.make(env_id, render_mode="rgb_array", **env_kwargs)
         obs, _ = env.reset(seed=seed)
-        if hasattr(policy, "reset"):
-            policy.reset(1)
-        frames = [env.render()]
-        for step in range(1, env.spec.max_episode_steps + 1):
-            obs, _, terminated, truncated, _ = env.step(policy(obs[None])[0])
-            if step % every == 0 or terminated or truncated:
-                frames.append(env.render())
-            if terminated or truncated:
-                break
-        env.close()
-        imageio.mimsave(out / f"video_{name}.gif", frames, duration=every * env.unwrapped.dt, loop=0)
+        write_gif(env, obs, policy, out / f"video_{name}.gif", every)
         written.append(f"video_{name}.gif")
     return written

@@ -42,6 +42,17 @@ def import_pygame():
     return pygame, gfxdraw
 
 
+def tile(frame, shown: int) -> np.ndarray:
+    """The frames ``frame(i)`` of the first ``shown`` envs of a batch on a grid, as square as it goes (white tiles
+    fill the last row): what a batch's ``render()`` returns."""
+    columns = int(np.ceil(np.sqrt(shown)))
+    rows = int(np.ceil(shown / columns))
+    tiles = [frame(i) for i in range(shown)]
+    tiles += [np.full_like(tiles[0], 255)] * (rows * columns - shown)
+    grid = [np.concatenate(tiles[r * columns:(r + 1) * columns], axis=1) for r in range(rows)]
+    return np.concatenate(grid, axis=0)
+
+
 class SegwayRenderer:
     """Draws states onto an off-screen surface; shows it in a window in human mode."""
 

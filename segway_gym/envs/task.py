@@ -68,6 +68,23 @@ def check_options(options, known: tuple[str, ...]) -> dict:
     return options
 
 
+def batch_reset_mask(options: dict, num_envs: int, started: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """A batch's ``reset(options=)`` ``reset_mask``: ``(mask, partial)``, the envs to reset (all without one) and
+    the given mask itself (None without one); ValueError for a mask that is not bool (num_envs,), ResetNeeded
+    for one before the first reset (``started`` False)."""
+    from gymnasium.error import ResetNeeded
+
+    mask = options.get("reset_mask")
+    if mask is None:
+        return np.ones(num_envs, dtype=bool), None
+    mask = np.asarray(mask)
+    if mask.shape != (num_envs,) or mask.dtype != bool:
+        raise ValueError(f"options['reset_mask'] must be a bool array of shape ({num_envs},)")
+    if not started:
+        raise ResetNeeded("Call reset() without a reset_mask first.")
+    return mask, mask
+
+
 def check_render_mode(render_mode, render_modes) -> None:
     if render_mode is not None and render_mode not in render_modes:
         raise ValueError(f"render_mode must be one of {render_modes} or None, got {render_mode!r}")

@@ -13,7 +13,14 @@ from gymnasium.vector.utils import batch_space
 from segway_gym.envs import commands, paths
 from segway_gym.envs.actions import validate_batch
 from segway_gym.envs.step import in_bounds
-from segway_gym.envs.task import MAX_EPISODE_STEPS, OBSERVATION_BOUND, check_options, check_render_mode, warn_diverged
+from segway_gym.envs.task import (
+    MAX_EPISODE_STEPS,
+    OBSERVATION_BOUND,
+    batch_reset_mask,
+    check_options,
+    check_render_mode,
+    warn_diverged,
+)
 from segway_gym.envs.two_wheel_step import actuate, outcome, step_info
 from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
@@ -101,15 +108,7 @@ class TwoWheelVectorEnv(VectorEnv):
             seed = seed[0]
         super().reset(seed=seed)
         options = check_options(options, ("state", "reset_mask"))
-        mask = options.get("reset_mask")
-        if mask is not None:
-            mask = np.asarray(mask)
-            if mask.shape != (self.num_envs,) or mask.dtype != bool:
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
-            if self._state is None:
-                raise ResetNeeded("Call reset() without a reset_mask first.")
-        else:
-            mask = np.ones(self.num_envs, dtype=bool)
+        mask, _ = batch_reset_mask(options, self.num_envs, self._state is not None)
         start = None
         if "state" in options:
             start = self.task.validate_start(options["state"], shape=(self.num_envs, 7))[mask]
@@ -213,25 +212,21 @@ class TwoWheelVectorEnv(VectorEnv):
             return None
         if self._state is None:
             raise ResetNeeded("Call reset() before render().")
+        from segway_gym.envs.rendering import tile
         from segway_gym.envs.two_wheel_rendering import TwoWheelRenderer
 
         shown = len(self._trails)
-        columns = int(np.ceil(np.sqrt(shown)))
-        rows = int(np.ceil(shown / columns))
         if self._renderer is None:
             size = (800, 400) if shown == 1 else (400, 200)
             self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], *size)
-        tiles = []
-        for i in range(rows * columns):
-            if i < shown:
-                self._renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt,
-                                    trail=self._trails[i], path=None if self._path is None else self._path[i],
-                                    commands=self._references[:, i] if self._riding else None)
-                tiles.append(self._renderer.to_array())
-            else:
-                tiles.append(np.full_like(tiles[0], 255))
-        grid = [np.concatenate(tiles[r * columns:(r + 1) * columns], axis=1) for r in range(rows)]
-        return np.concatenate(grid, axis=0)
+
+        def frame(i: int) -> np.ndarray:
+            self._renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt,
+                                trail=self._trails[i], path=None if self._path is None else self._path[i],
+                                commands=self._references[:, i] if self._riding else None)
+            return self._renderer.to_array()
+
+        return tile(frame, shown)
 
     def close_extras(self, **kwargs):
         if self._renderer is not None:

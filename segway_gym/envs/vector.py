@@ -21,6 +21,7 @@ from segway_gym.envs.task import (
     OBSERVATION_BOUND,
     PARAMS_INFO,
     SegwayTask,
+    batch_reset_mask,
     check_options,
     check_render_mode,
     is_terminal,
@@ -196,16 +197,7 @@ class SegwayVectorEnv(VectorEnv):
             seed = seed[0]
         super().reset(seed=seed)
         options = check_options(options, ("state", "reset_mask"))
-        mask = options.get("reset_mask")
-        if mask is not None:
-            mask = np.asarray(mask)
-            if mask.shape != (self.num_envs,) or mask.dtype != bool:
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
-            if self._state is None:
-                raise ResetNeeded("Call reset() without a reset_mask first.")
-        partial = mask
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=bool)
+        mask, partial = batch_reset_mask(options, self.num_envs, self._state is not None)
         start = None
         if "state" in options:
             start = self.task.validate_start(options["state"], shape=(self.num_envs, 4))[mask]
@@ -423,26 +415,21 @@ class SegwayVectorEnv(VectorEnv):
             return None
         if self._state is None:
             raise ResetNeeded("Call reset() before render().")
-        from segway_gym.envs.rendering import SegwayRenderer
+        from segway_gym.envs.rendering import SegwayRenderer, tile
 
         shown = min(self.num_envs, 16)
-        columns = int(np.ceil(np.sqrt(shown)))
-        rows = int(np.ceil(shown / columns))
         if self._renderer is None:
             size = (600, 400) if shown == 1 else (300, 200)
             self._renderer = SegwayRenderer(self.task.params, self.task.track_limit,
                                             self.metadata["render_fps"], *size)
-        tiles = []
-        for i in range(rows * columns):
-            if i < shown:
-                self._renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt,
-                                    push_force=self._force[i], command=self._reference[i] if self.task.commands.enabled
-                                    else None, command_kind=self.task.commands.kind)
-                tiles.append(self._renderer.to_array())
-            else:
-                tiles.append(np.full_like(tiles[0], 255))
-        grid = [np.concatenate(tiles[r * columns:(r + 1) * columns], axis=1) for r in range(rows)]
-        return np.concatenate(grid, axis=0)
+
+        def frame(i: int) -> np.ndarray:
+            self._renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt,
+                                push_force=self._force[i], command=self._reference[i] if self.task.commands.enabled
+                                else None, command_kind=self.task.commands.kind)
+            return self._renderer.to_array()
+
+        return tile(frame, shown)
 
     def close_extras(self, **kwargs):
         if self._renderer is not None:
