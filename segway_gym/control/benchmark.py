@@ -23,8 +23,7 @@ REFERENCE = "lqr"
 TWO_WHEEL_REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr",
                       "rms_tilt", "rms_speed_error", "rms_yaw_rate_error", "rms_cross_track", "max_cross_track",
                       "rms_heading_error", "mean_progress")
-"""What a shipped two-wheeled agent's manifest records of its evaluation (NaN where its task has no such error:
-JSON's NaN, as results.json writes it)."""
+"""What a shipped two-wheeled agent's manifest records of its evaluation (those of them its task has)."""
 
 
 def scorer(env_id: str, planar_reported: tuple[str, ...] = ()):

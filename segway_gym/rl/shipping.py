@@ -91,7 +91,9 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
                      "hyperparams": hyperparams,
                      "commit": config.get("commit") or source_commit(),
                      "config": config.get("hyperparams"), "env_kwargs": config.get("env_kwargs") or {}},
-        "figures": {"episodes": episodes, "seed": seed, **{key: figures[key] for key in reported}},
+        # Only the figures the task has (a two-wheeled task's metrics of the other task are NaN): plain JSON.
+        "figures": {"episodes": episodes, "seed": seed,
+                    **{key: figures[key] for key in reported if figures[key] == figures[key]}},
         "check": {"episodes": check_episodes, "seed": check_seed, "success_rate": check["success_rate"],
                   "cost_ratio_to_lqr": check["cost_ratio_to_lqr"],
                   "max_cost_ratio_to_lqr": check["cost_ratio_to_lqr"] * (1 + CHECK_MARGIN)},
