@@ -472,3 +472,67 @@ def test_two_action_exports_equal_predict_in_every_format(algo, tmp_path):
         actions = formats[".c"](state)
         np.testing.assert_allclose(actions, model.predict(state, deterministic=True)[0], rtol=0, atol=1e-5)
         state, *_ = venv.step(actions)
+
+
+# The sensors' and motors' disturbances ------------------------------------------------------------
+
+NOISY = {"obs_noise": [0.003, 0.02, 0.02, 0.02], "tilt_bias": 0.05, "torque_noise": 4.0, "action_delay": 2,
+         "observe_actions": 1}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_a_noisy_batch_of_one_draws_what_the_single_env_draws(env_id):
+    kwargs = {**TWO_WHEEL_DEFAULTS[env_id], **NOISY}
+    env, vec = TwoWheelEnv(**kwargs), TwoWheelVectorEnv(1, **kwargs)
+    obs, _ = env.reset(seed=3)
+    batch_obs, _ = vec.reset(seed=3)
+    np.testing.assert_array_equal(batch_obs[0], obs)
+    policy = two_wheel_control.two_wheel_baseline("lqr", TWO_WHEEL_DEFAULTS[env_id])
+    for _ in range(200):
+        action = policy(obs[:-2])
+        obs, reward, terminated, _, info = env.step(action)
+        batch_obs, batch_reward, *_ = vec.step(action[None])
+        np.testing.assert_allclose(vec.state[0], env.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch_obs[0], obs, rtol=0, atol=1e-6)
+        assert batch_reward[0] == pytest.approx(reward, abs=1e-12)
+        assert not terminated  # LQR rides through this much noise
+
+
+def test_the_sensors_read_with_noise_and_bias_and_the_motors_act_late_and_noisily():
+    env = TwoWheelEnv(**NOISY)
+    obs, _ = env.reset(seed=0, options={"state": [0.0] * 7})
+    bias = env._tilt_bias
+    assert 0 < abs(bias) <= 0.05
+    readings = []
+    actions = [np.array([0.3, 0.1], dtype=np.float32), np.array([-0.2, 0.4], dtype=np.float32), np.zeros(2)]
+    torques = []
+    for action in actions + [np.zeros(2)] * 50:
+        obs, _, _, _, info = env.step(action)
+        readings.append(obs[0] - env.state[3])  # the pitch reading's error
+        torques.append((info["left_torque"], info["right_torque"]))
+    # Two steps late: the first two steps command nothing, the third the first action (with its noise).
+    assert max(map(abs, torques[0] + torques[1])) < 4.0 * 5
+    assert torques[2][0] == pytest.approx(30.0, abs=4.0 * 5) and torques[2][1] == pytest.approx(10.0, abs=4.0 * 5)
+    assert np.std([t[0] - 0.0 for t in torques[5:]]) == pytest.approx(4.0, rel=0.5)
+    # The pitch reads the state plus the episode's bias plus noise; the last action follows the readings.
+    assert np.mean(readings) == pytest.approx(bias, abs=0.002) and np.std(readings) == pytest.approx(0.003, rel=0.4)
+    assert obs[-2:].tolist() == [0.0, 0.0]
+    assert TwoWheelEnv(**NOISY).observation_space.shape == (8,)
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [({"obs_noise": [0.1, 0.1]}, "obs_noise"), ({"tilt_bias": 2}, "tilt_bias"),
+                                              ({"torque_noise": -1}, "torque_noise"),
+                                              ({"action_delay": 1.5}, "action_delay"),
+                                              ({"observe_actions": -1}, "observe_actions")])
+def test_bad_disturbances_are_refused_naming_them(kwargs, name):
+    """(And a noisy, late machine still passes both checkers, pickles and copies.)"""
+    noisy = TwoWheelEnv(goal="path", **NOISY)
+    gym_check_env(noisy, skip_render_check=True)
+    sb3_check_env(TwoWheelEnv(**NOISY), warn=True)
+    noisy.reset(seed=0)
+    noisy.step(np.array([0.1, 0.2], dtype=np.float32))
+    twin, clone = copy.deepcopy(noisy), pickle.loads(pickle.dumps(noisy))
+    a = np.array([0.2, -0.1], dtype=np.float32)
+    np.testing.assert_array_equal(twin.step(a)[0], clone.step(a)[0])
+    with pytest.raises(ValueError, match=name):
+        TwoWheelEnv(**kwargs)

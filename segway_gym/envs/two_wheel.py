@@ -14,7 +14,7 @@ from segway_gym.envs import commands, paths
 from segway_gym.envs.actions import validate_vector
 from segway_gym.envs.step import in_bounds
 from segway_gym.envs.task import OBSERVATION_BOUND, check_options, check_render_mode, warn_diverged
-from segway_gym.envs.two_wheel_step import actuate, outcome, step_info
+from segway_gym.envs.two_wheel_step import actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
 from segway_gym.sim.two_wheel import TwoWheelParams
@@ -87,6 +87,9 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     | 6 + 2k | the path point ``lookahead[k]`` m further on: how far ahead | -float32 max | float32 max | m |
     | 7 + 2k | the same point: how far to the left | -float32 max | float32 max | m |
 
+    Then, with ``observe_actions`` = k, the last k actions, most recent first, each
+    a (left, right) pair in [-1, 1]: what an agent needs to act through a delay.
+
     ## Rewards
 
     ``reward = alive_bonus - min(cost, max_cost)``, the planar tasks' shape, with
@@ -151,6 +154,19 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
       ``path_spacing`` (m, 0.1: between the points kept), ``path_limit`` (m, 1.0),
       ``lookahead`` (m, [0.5, 1, 2, 3]: the points observed).
 
+    The sensors' and the motors' disturbances, all off by default (as the planar
+    envs' of the same names, :mod:`segway_gym.sim.disturbances`):
+
+    * ``obs_noise``: standard deviation of Gaussian noise on each reading, every
+      step: pitch, pitch rate, speed, yaw rate (rad, rad/s, m/s, rad/s; one
+      number or four); the task's errors (commands, path) stay exact.
+    * ``tilt_bias``: rad; each episode's constant IMU offset on the pitch reading
+      is uniform in ±tilt_bias.
+    * ``torque_noise``: N·m; standard deviation of Gaussian noise on each motor's
+      command, every step, the two apart.
+    * ``action_delay``: control steps between an action and the torques it commands.
+    * ``observe_actions``: append the last k actions to the observation (above).
+
     And ``render_mode``: None, ``"human"`` or ``"rgb_array"``: a view of the floor
     from above with the path and the machine's trail, beside a side view of its
     pitch. Rendering needs ``pip install "segway-gym[render]"``.
@@ -161,7 +177,8 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: Initial version: the two-wheeled model of ``docs/physics.md``, the
-      perfect machine (no disturbance model yet).
+      perfect machine by default; the sensors' and the motors' disturbances as
+      arguments (the machine's ranges, a motor lag and pushes are not modelled yet).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -177,6 +194,8 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         self._riding = task.goal == "ride"
         self._state: tuple[float, ...] | None = None
         self._torques = (0.0, 0.0)
+        self._history = [(0.0, 0.0)] * task.history_length  # the last actions, most recent first
+        self._tilt_bias = 0.0
         self._schedules = None  # riding: the speed's and the yaw rate's (starts, levels)
         self._references = (0.0, 0.0)  # riding: the commands in force for the next step
         self._path: np.ndarray | None = None  # (points, 3)
@@ -223,7 +242,10 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self._path = episode.path[0]
             self._index, self._window = 0, (0, len(self._path))  # the first search: the whole path
+        if episode.tilt_bias is not None:
+            self._tilt_bias = float(episode.tilt_bias[0])
         self._torques = (0.0, 0.0)
+        self._history = [(0.0, 0.0)] * len(self._history)
         self._elapsed_steps = 0
         self._trail.clear()
         errors, extra = self._errors(self._state)
@@ -241,14 +263,21 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         left_action, right_action = validate_vector(action, 2)  # validates before anything changes
         task = self.task
         max_torque = task.params.max_torque
+        history = self._history
+        history.insert(0, (left_action, right_action))
+        history.pop()
+        left_command, right_command = history[task.action_delay]
+        # The step's draws, in the batch's order: the torque noise, then the sensor's.
+        noise = self.np_random.standard_normal(2).tolist() if task.torque_noise > 0 else (0.0, 0.0)
         try:
-            state, left, right = actuate(self._state, left_action, right_action, max_torque, task.dt, task.substeps,
-                                         self._machine, math.sin, math.cos, min, max)
+            state, left, right = actuate(self._state, left_command, right_command, max_torque, *noise,
+                                         task.torque_noise, task.dt, task.substeps, self._machine, math.sin,
+                                         math.cos, min, max)
         except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
             with np.errstate(all="ignore"):
-                state, left, right = actuate(tuple(np.float64(v) for v in self._state), left_action, right_action,
-                                             max_torque, task.dt, task.substeps, self._machine, np.sin, np.cos,
-                                             min, max)
+                state, left, right = actuate(tuple(np.float64(v) for v in self._state), left_command, right_command,
+                                             max_torque, *noise, task.torque_noise, task.dt, task.substeps,
+                                             self._machine, np.sin, np.cos, min, max)
             state = tuple(float(v) for v in state)
         self._state, self._torques = state, (left, right)
         self._elapsed_steps += 1
@@ -291,10 +320,16 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         return (state[4] - self.task.path.path_speed, 0.0, cross, heading), ahead
 
     def _observation(self, errors, extra, terminated: bool) -> np.ndarray:
-        state = self._state
-        sensors = [state[3], state[6], state[4], state[5]]
+        task = self.task
+        noise = [0.0, 0.0, 0.0, 0.0]
+        if task.noisy_components:  # only the readings that have noise are drawn, as in the batch
+            for k, draw in zip(task.noisy_components, self.np_random.standard_normal(len(task.noisy_components)),
+                               strict=True):
+                noise[k] = float(draw)
+        sensors = list(sense(self._state, self._tilt_bias, noise, task.obs_noise))
         shown = list(self._references) if self._riding else [errors[2], errors[3], *extra]
-        values = sensors + shown
+        actions = [a for pair in self._history[:task.observe_actions] for a in pair]
+        values = sensors + shown + actions
         if terminated:
             values = [in_bounds(float(v), OBSERVATION_BOUND) for v in values]
             if not self._riding:

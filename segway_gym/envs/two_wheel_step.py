@@ -3,16 +3,19 @@
 A step of :class:`~segway_gym.envs.TwoWheelEnv` and of its batch is the same
 sequence, in the same order as the planar envs' (:mod:`segway_gym.envs.step`):
 
-1. :func:`actuate`: each wheel's action, saturated at its motor's limit
-   (:func:`~segway_gym.sim.disturbances.motor_command`, the planar envs' own),
-   then the mechanics of :mod:`segway_gym.sim.two_wheel` over ``dt``;
+1. the action joins the history of the last actions; the motors are commanded
+   the one of ``action_delay`` steps ago (the env's container does this);
+   :func:`actuate`: each wheel's command with its torque noise, saturated at
+   its motor's limit (:func:`~segway_gym.sim.disturbances.motor_command`, the
+   planar envs' own), then the mechanics of :mod:`segway_gym.sim.two_wheel` over ``dt``;
 2. the task's errors on the true state after the step: the commands' (riding)
    or the path's (:func:`segway_gym.envs.paths.errors`);
 3. :func:`outcome`: the cost terms, the cost, the reward
    (:func:`~segway_gym.envs.reward.reward_from_cost`, the planar envs' own)
    and the mechanical energy, and the termination (:func:`~segway_gym.envs.two_wheel_task.is_terminal`);
-4. the observation: the sensors, then the commands of the next step or the
-   path's errors, clipped into the space where the episode ended
+4. the observation: :func:`sense` (the IMU's bias and every reading's noise),
+   then the commands of the next step or the path's errors, then the last
+   actions, clipped into the space where the episode ended
    (:func:`~segway_gym.envs.step.in_bounds`);
 5. :func:`step_info`: the info dict, with the same keys from both envs.
 
@@ -22,9 +25,10 @@ batch with numpy arrays and numpy's.
 >>> import math
 >>> from segway_gym.sim import two_wheel
 >>> machine = two_wheel.model(two_wheel.TwoWheelParams())
->>> state, left, right = actuate((0.0,) * 7, 0.5, -0.5, 100.0, 0.01, 1, machine, math.sin, math.cos, min, max)
->>> left, right, state[5] > 0                   # opposite torques turn it: right wheel back, so clockwise?
-(50.0, -50.0, False)
+>>> state, left, right = actuate((0.0,) * 7, 0.5, -0.5, 100.0, 0.0, 0.0, 0.0, 0.01, 1, machine, math.sin,
+...                             math.cos, min, max)
+>>> left, right, state[5] < 0                   # the left wheel forwards, the right back: it turns clockwise
+(50.0, -50.0, True)
 """
 
 from __future__ import annotations
@@ -35,12 +39,22 @@ from segway_gym.sim import two_wheel
 from segway_gym.sim.disturbances import motor_command
 
 
-def actuate(state, left_action, right_action, max_torque, dt, substeps, machine, sin, cos, minimum, maximum):
-    """One step of the machine: ``(state after dt, left torque, right torque)`` (N·m), each wheel's torque its
-    action × ``max_torque`` saturated at ±max_torque, held over the step."""
-    left = motor_command(left_action, max_torque, 0.0, 0.0, minimum, maximum)
-    right = motor_command(right_action, max_torque, 0.0, 0.0, minimum, maximum)
+def actuate(state, left_command, right_command, max_torque, left_noise, right_noise, torque_noise, dt, substeps,
+            machine, sin, cos, minimum, maximum):
+    """One step of the machine: ``(state after dt, left torque, right torque)`` (N·m). Each motor's torque is its
+    command (the action of ``action_delay`` steps ago) × ``max_torque`` plus ``torque_noise`` × its standard
+    normal draw, saturated at ±max_torque (the planar envs' motor), held over the step."""
+    left = motor_command(left_command, max_torque, left_noise, torque_noise, minimum, maximum)
+    right = motor_command(right_command, max_torque, right_noise, torque_noise, minimum, maximum)
     return two_wheel.integrate(state, left, right, dt, substeps, machine, sin, cos), left, right
+
+
+def sense(state, tilt_bias, noise, obs_noise):
+    """What the IMU and the wheel encoders read of ``state``: ``(pitch, pitch rate, speed, yaw rate)``, the pitch
+    offset by the episode's ``tilt_bias`` (rad), each with ``obs_noise`` (its four standard deviations) × its
+    standard normal draw in ``noise``."""
+    return (state[3] + tilt_bias + obs_noise[0] * noise[0], state[6] + obs_noise[1] * noise[1],
+            state[4] + obs_noise[2] * noise[2], state[5] + obs_noise[3] * noise[3])
 
 
 def outcome(state, speed_error, yaw_rate_error, cross_track, heading_error, left_action, right_action, weights,

@@ -21,6 +21,7 @@ from gymnasium import spaces
 from segway_gym.envs.commands import CommandModel
 from segway_gym.envs.paths import PathModel
 from segway_gym.envs.task import MAX_EPISODE_STEPS, MAX_START_RATE, OBSERVATION_BOUND
+from segway_gym.sim.disturbances import SensorModel
 from segway_gym.sim.params import as_params
 from segway_gym.sim.two_wheel import STATE_NAMES, TwoWheelParams
 from segway_gym.sim.validation import integer, interval, non_negative, number, numbers, positive
@@ -100,6 +101,7 @@ class TwoWheelEpisodes:
     speed_command: tuple[np.ndarray, np.ndarray] | None = None
     yaw_rate_command: tuple[np.ndarray, np.ndarray] | None = None
     path: np.ndarray | None = None
+    tilt_bias: np.ndarray | None = None  # (count,): each episode's pitch offset (rad), where tilt_bias > 0
 
 
 @dataclass(frozen=True)
@@ -134,6 +136,17 @@ class TwoWheelTask:
     """rad/s: [low, high] of each commanded yaw rate (riding)."""
     command_hold: tuple[float, float] = (2.0, 4.0)
     """s: [low, high] of how long each command holds (riding; the speed and the yaw rate change apart)."""
+    obs_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    """Standard deviation of Gaussian noise on each sensor reading, every step: pitch, pitch rate, speed, yaw
+    rate (rad, rad/s, m/s, rad/s); one number or four (default 0)."""
+    tilt_bias: float = 0.0
+    """rad: each episode's constant IMU offset on the pitch reading, uniform in ±tilt_bias."""
+    torque_noise: float = 0.0
+    """N·m: standard deviation of Gaussian noise on each motor's torque command, every step, apart."""
+    action_delay: int = 0
+    """Control steps between an action and the torques it commands."""
+    observe_actions: int = 0
+    """How many of the last actions (pairs, most recent first) follow in the observation."""
     weights: TwoWheelWeights = field(default_factory=TwoWheelWeights)
     path: PathModel = field(default_factory=PathModel)
 
@@ -149,6 +162,12 @@ class TwoWheelTask:
         set_(self, "speed_range", interval("speed_range", self.speed_range, -10.0, 10.0, "m/s"))
         set_(self, "yaw_rate_range", interval("yaw_rate_range", self.yaw_rate_range, -10.0, 10.0, "rad/s"))
         set_(self, "command_hold", interval("command_hold", self.command_hold, 1e-3, 1e6, "s"))
+        # The planar envs' ranges for the same disturbances (segway_gym.sim.disturbances).
+        set_(self, "obs_noise", numbers("obs_noise", self.obs_noise, 4, 0.0, 1e3))
+        set_(self, "tilt_bias", non_negative("tilt_bias", self.tilt_bias, 1.0, "rad"))
+        set_(self, "torque_noise", non_negative("torque_noise", self.torque_noise, 1e4, "N·m"))
+        set_(self, "action_delay", integer("action_delay", self.action_delay, 0, 100))
+        set_(self, "observe_actions", integer("observe_actions", self.observe_actions, 0, 100))
         for name, model in (("weights", TwoWheelWeights), ("path", PathModel)):
             if not isinstance(getattr(self, name), model):
                 raise ValueError(f"{name} must be a {model.__name__}, got {getattr(self, name)!r}")
@@ -181,13 +200,25 @@ class TwoWheelTask:
         return {"goal": self.goal, "params": self.params.as_dict(), "dt": self.dt, "substeps": self.substeps,
                 "tilt_limit": self.tilt_limit, "reset_noise": list(self.reset_noise),
                 "speed_range": list(self.speed_range), "yaw_rate_range": list(self.yaw_rate_range),
-                "command_hold": list(self.command_hold), **self.weights.as_dict(), **self.path.env_kwargs()}
+                "command_hold": list(self.command_hold), "obs_noise": list(self.obs_noise), "tilt_bias": self.tilt_bias,
+                "torque_noise": self.torque_noise, "action_delay": self.action_delay,
+                "observe_actions": self.observe_actions, **self.weights.as_dict(), **self.path.env_kwargs()}
 
     # Derived settings -------------------------------------------------------------------------
     @property
     def duration(self) -> float:
         """s: the registered episode, ``MAX_EPISODE_STEPS`` steps of dt (what the schedules and paths cover)."""
         return MAX_EPISODE_STEPS * self.dt
+
+    @property
+    def history_length(self) -> int:
+        """How many of the last actions the env keeps: enough for the delay and for the observation."""
+        return max(self.action_delay + 1, self.observe_actions)
+
+    @property
+    def noisy_components(self) -> tuple[int, ...]:
+        """The sensor readings that have noise (the only ones drawn, in this order)."""
+        return tuple(k for k, sigma in enumerate(self.obs_noise) if sigma > 0)
 
     @property
     def path_limit(self) -> float:
@@ -204,14 +235,16 @@ class TwoWheelTask:
     # Spaces ----------------------------------------------------------------------------------
     def observation_columns(self) -> tuple[str, ...]:
         """The observation's columns by name (units in the env's docstring)."""
+        actions = [f"{wheel}_action_{j}" for j in range(self.observe_actions) for wheel in ("left", "right")]
         if self.goal == "ride":
-            return (*SENSOR_NAMES, "speed_command", "yaw_rate_command")
+            return (*SENSOR_NAMES, "speed_command", "yaw_rate_command", *actions)
         ahead = [f"{axis}_{distance:g}" for distance in self.path.lookahead for axis in ("forward", "left")]
-        return (*SENSOR_NAMES, "cross_track", "heading_error", *ahead)
+        return (*SENSOR_NAMES, "cross_track", "heading_error", *ahead, *actions)
 
     def observation_space(self) -> spaces.Box:
         """The sensors (any float32), then the commands (within their ranges) or the path's errors and the
-        lookahead points (any float32; the heading error in [-π, π])."""
+        lookahead points (any float32; the heading error in [-π, π]), then the last ``observe_actions`` actions
+        (pairs in [-1, 1])."""
         big = OBSERVATION_BOUND
         if self.goal == "ride":
             low = [-big] * 4 + [self.speed_range[0], self.yaw_rate_range[0]]
@@ -220,6 +253,8 @@ class TwoWheelTask:
             points = 2 * len(self.path.lookahead)
             low = [-big] * 5 + [-math.pi] + [-big] * points
             high = [big] * 5 + [math.pi] + [big] * points
+        low += [-1.0] * (2 * self.observe_actions)
+        high += [1.0] * (2 * self.observe_actions)
         return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
 
     @staticmethod
@@ -246,9 +281,8 @@ class TwoWheelTask:
     @cached_property
     def _layout(self) -> tuple[int, int]:
         """The width of an episode's uniforms: 7 for the start, then the commands' or the path's."""
-        if self.goal == "ride":
-            return 7, 7 + sum(command.draws for command in self.commands)
-        return 7, 7 + self.path.draws
+        task = sum(command.draws for command in self.commands) if self.goal == "ride" else self.path.draws
+        return 7, 7 + task + (1 if self.tilt_bias > 0 else 0)  # the bias last: other envs draw as they did
 
     def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None
                         ) -> TwoWheelEpisodes:
@@ -260,9 +294,14 @@ class TwoWheelTask:
         if start is None:
             noise = np.asarray(self.reset_noise)
             start = -noise + 2.0 * noise * uniforms[:, :start_width]
+        bias = None
+        if self.tilt_bias > 0:
+            bias = SensorModel(tilt_bias=self.tilt_bias).bias_from_uniforms(uniforms[:, -1])  # the planar IMU's
+            uniforms = uniforms[:, :-1]
         if self.goal == "path":
-            return TwoWheelEpisodes(start, path=self.path.from_uniforms(uniforms[:, start_width:], self.duration))
+            return TwoWheelEpisodes(start, path=self.path.from_uniforms(uniforms[:, start_width:], self.duration),
+                                    tilt_bias=bias)
         speed, yaw_rate = self.commands
         middle = start_width + speed.draws
         return TwoWheelEpisodes(start, speed.from_uniforms(uniforms[:, start_width:middle], self.dt),
-                                yaw_rate.from_uniforms(uniforms[:, middle:], self.dt))
+                                yaw_rate.from_uniforms(uniforms[:, middle:], self.dt), tilt_bias=bias)

@@ -21,7 +21,7 @@ from segway_gym.envs.task import (
     check_render_mode,
     warn_diverged,
 )
-from segway_gym.envs.two_wheel_step import actuate, outcome, step_info
+from segway_gym.envs.two_wheel_step import actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
 from segway_gym.sim.validation import integer
@@ -68,6 +68,10 @@ class TwoWheelVectorEnv(VectorEnv):
         n = self.num_envs
         self._state: np.ndarray | None = None  # (7, n)
         self._torques = np.zeros((2, n))
+        self._history = np.zeros((task.history_length, 2, n))  # the last actions, most recent first
+        self._tilt_bias = np.zeros(n)
+        self._torque_noise = np.zeros((n, 2))  # this step's standard normal draws
+        self._sensor_noise = np.zeros((n, 4))
         self._steps = np.zeros(n, dtype=np.int64)
         if self._riding:
             segments = task.commands[0].segments, task.commands[1].segments
@@ -124,6 +128,9 @@ class TwoWheelVectorEnv(VectorEnv):
         episodes = self.task.sample_episodes(self.np_random, len(index), start)
         self._state[:, index] = episodes.start.T
         self._torques[:, index] = 0.0
+        self._history[:, :, index] = 0.0
+        if episodes.tilt_bias is not None:
+            self._tilt_bias[index] = episodes.tilt_bias
         self._steps[index] = 0
         self._prev_done[index] = False
         if self._riding:
@@ -144,9 +151,20 @@ class TwoWheelVectorEnv(VectorEnv):
         task = self.task
         # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
         index = np.flatnonzero(self._prev_done) if self._prev_done.any() else None
+        history = self._history
+        history[1:] = history[:-1]
+        history[0] = a
+        # The step's draws, in the single env's order: the torque noise (of the envs that go on), new episodes,
+        # then the sensors' noise.
+        if task.torque_noise > 0:
+            rows = np.arange(self.num_envs) if index is None else np.flatnonzero(~self._prev_done)
+            self._torque_noise[rows] = self.np_random.standard_normal((len(rows), 2))
+        commanded = history[task.action_delay]
         with np.errstate(all="ignore"):
-            moved, left, right = actuate(tuple(self._state), a[0], a[1], task.params.max_torque, task.dt,
-                                         task.substeps, self._machine, np.sin, np.cos, np.minimum, np.maximum)
+            moved, left, right = actuate(tuple(self._state), commanded[0], commanded[1], task.params.max_torque,
+                                         self._torque_noise[:, 0], self._torque_noise[:, 1], task.torque_noise,
+                                         task.dt, task.substeps, self._machine, np.sin, np.cos, np.minimum,
+                                         np.maximum)
         self._state[:] = moved
         self._torques[0], self._torques[1] = left, right
         self._steps += 1
@@ -189,8 +207,13 @@ class TwoWheelVectorEnv(VectorEnv):
                 shown = np.column_stack([cross, heading, ahead])
             earned = outcome(state, *errors, a[0], a[1], task.weights, self._machine, np.cos, np.fmin)
         terminated = is_terminal(state[3], errors[2], task.tilt_limit, task.path_limit)
-        obs = np.empty((n, 4 + shown.shape[1]), dtype=np.float32)
-        values = np.column_stack([state[3], state[6], state[4], state[5], shown])
+        if task.noisy_components:
+            columns = list(task.noisy_components)
+            self._sensor_noise[:, columns] = self.np_random.standard_normal((n, len(columns)))
+        sensors = sense(state, self._tilt_bias, self._sensor_noise.T, task.obs_noise)
+        actions = self._history[:task.observe_actions].transpose(2, 0, 1).reshape(n, -1)
+        obs = np.empty((n, 4 + shown.shape[1] + actions.shape[1]), dtype=np.float32)
+        values = np.column_stack([*sensors, shown, actions])
         if terminated.any():  # the few envs that ended: their values clipped into the space, NaN read as 0
             values[terminated] = [[in_bounds(v, OBSERVATION_BOUND) for v in row] for row in values[terminated].tolist()]
             if not self._riding:
