@@ -9,7 +9,7 @@ import pytest
 
 import segway_gym
 from segway_gym import pretrained
-from segway_gym.control.benchmark import scorer
+from segway_gym.control.two_wheel_evaluation import scorer
 from segway_gym.envs import registration
 from segway_gym.export import ExportError
 

@@ -20,24 +20,6 @@ from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
 REFERENCE = "lqr"
 """The baseline every learned policy is scored against (its return and cost ratios)."""
 
-TWO_WHEEL_REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr",
-                      "rms_tilt", "rms_speed_error", "rms_yaw_rate_error", "rms_cross_track", "max_cross_track",
-                      "rms_heading_error", "mean_progress")
-"""What a shipped two-wheeled agent's manifest records of its evaluation (those of them its task has)."""
-
-
-def scorer(env_id: str, planar_reported: tuple[str, ...] = ()):
-    """``(score_against_lqr, reported keys)`` of ``env_id``'s family: the two-wheeled evaluation's with
-    :data:`TWO_WHEEL_REPORTED`, or the planar one's with ``planar_reported``."""
-    from segway_gym.envs.registration import is_two_wheel
-
-    if is_two_wheel(env_id):
-        from segway_gym.control.two_wheel_evaluation import score_against_lqr
-
-        return score_against_lqr, TWO_WHEEL_REPORTED
-    return evaluation.score_against_lqr, planar_reported
-
-
 def evaluate(policies: dict, model_names: set, env_id: str, env_kwargs: dict, episodes: int, seed: int,
              progress: bool = True) -> tuple[dict, dict[str, Rollouts]]:
     """``(results, rollouts)`` of ``policies`` on ``episodes`` starts drawn from ``seed``.

@@ -122,6 +122,24 @@ def score_against_lqr(policy, env_kwargs: dict, episodes: int, seed: int) -> dic
     return add_lqr_ratios(summarize(rollout(policy, env_kwargs, episodes, seed)), lqr)
 
 
+TWO_WHEEL_REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr",
+                      "rms_tilt", "rms_speed_error", "rms_yaw_rate_error", "rms_cross_track", "max_cross_track",
+                      "rms_heading_error", "mean_progress")
+"""What a shipped two-wheeled agent's manifest records of its evaluation (those of them its task has)."""
+
+
+def scorer(env_id: str, planar_reported: tuple[str, ...] = ()):
+    """``(score_against_lqr, reported keys)`` of ``env_id``'s family: this module's with
+    :data:`TWO_WHEEL_REPORTED`, or the planar evaluation's with ``planar_reported``."""
+    from segway_gym.envs.registration import is_two_wheel
+
+    if is_two_wheel(env_id):
+        return score_against_lqr, TWO_WHEEL_REPORTED
+    from segway_gym.control import evaluation
+
+    return evaluation.score_against_lqr, planar_reported
+
+
 def shown_metrics(results: dict) -> list[str]:
     """The metrics of the results' task (those that are not NaN for every policy)."""
     values = list(results["policies"].values())

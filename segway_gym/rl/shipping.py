@@ -17,13 +17,14 @@ import tempfile
 from pathlib import Path
 
 from segway_gym import pretrained
-from segway_gym.control.benchmark import scorer
+from segway_gym.control.two_wheel_evaluation import scorer
 from segway_gym.rl import models, runs
 from segway_gym.rl.config import source_commit
 
 REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr", "rms_tilt",
             "max_abs_x", "settling_time")
-"""What the manifest records of a planar agent's evaluation (a two-wheeled one's: benchmark.TWO_WHEEL_REPORTED)."""
+"""What the manifest records of a planar agent's evaluation (a two-wheeled agent's:
+:data:`segway_gym.control.two_wheel_evaluation.TWO_WHEEL_REPORTED`)."""
 CHECK_MARGIN = 0.05
 """How much dearer than when it shipped (relative cost to LQR) the check lets an agent become."""
 
