@@ -21,7 +21,7 @@ METRICS = ("success_rate", "mean_return", "mean_cost", "rms_tilt", "rms_speed_er
            "rms_cross_track", "max_cross_track", "rms_heading_error", "mean_progress", "rms_torque")
 """The columns of the table; the yaw-rate error is the riding task's, the cross-track and heading errors and the
 progress (m along the path at the episode's end) the path task's (NaN for the other). RMS over every step of
-every episode; the max is the largest |cross-track error| of any step."""
+every episode; the max is the largest absolute cross-track error of any step."""
 
 HEADERS = {"success_rate": "success", "mean_return": "return", "mean_cost": "cost / step", "rms_tilt": "rms pitch",
            "rms_speed_error": "rms speed err", "rms_yaw_rate_error": "rms yaw-rate err",
