@@ -55,7 +55,8 @@ SegwayVelocity-v0:
   gamma: 0.995
 
 # The two-wheeled envs: a plain MlpPolicy (no mirror actor: ppo.yml says why), no wrappers (the
-# batch takes none), raw observations, full 10 s episodes. A first configuration, not tuned.
+# batch takes none), raw observations, full 10 s episodes. A first configuration, not tuned: on
+# SegwayPath-v0 (seed 3, 300k steps) it balances but learns to stand still (docs/riding.md).
 SegwayTurn-v0: &sac_two_wheel
   n_timesteps: 3.0e+5
   n_envs: 4
