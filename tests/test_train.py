@@ -109,16 +109,14 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
                                 "--out", str(out), "--n-envs", "4", "--set", "n_steps:64", "batch_size:256",
                                 "--no-progress", "--eval-freq", "1000000"],
                                cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
+    deadline = time.time() + 300
 
-    def logged() -> int:  # the event file holds only its header until the first update is logged
-        return sum(f.stat().st_size for f in (out / "tensorboard").rglob("events.out.tfevents.*"))
+    def episodes() -> int:  # the monitor flushes a row per finished episode, so a row means steps were taken
+        return sum(max(0, len(f.read_text().splitlines()) - 2) for f in (out / "monitor").rglob("*monitor.csv"))
 
-    while not logged() and time.time() < deadline:
+    while not episodes() and time.time() < deadline and process.poll() is None:
         time.sleep(0.5)
-    header = logged()
-    while logged() <= header and time.time() < deadline:  # a busy machine can take seconds per update
-        time.sleep(0.5)
+    assert episodes(), "no episode finished before the signal was due"
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=120)
     assert process.returncode == 0, stderr
