@@ -335,3 +335,54 @@ def test_parameters_are_validated_by_name():
         TwoWheelParams(body_height=-1)
     with pytest.raises(ValueError, match="unknown TwoWheelParams field"):
         TwoWheelParams().replace(height=1.0)
+
+
+# The robust models: lagging motors and machines drawn per env --------------------------------------------
+
+
+def test_lagging_motors_match_an_independent_integrator():
+    """Each applied torque as a state of its own, dτ/dt = (command - τ)/T, with the mechanics in one 9-state ODE
+    (DOP853): the exact lag profile in each RK4 stage gives the same trajectory to RK4's accuracy."""
+    p = random_params(RNG)
+    machine = two_wheel.model(p)
+    time_constant, dt = 0.03, 0.01
+    commands = [(RNG.uniform(-1, 1) * p.max_torque, RNG.uniform(-1, 1) * p.max_torque) for _ in range(40)]
+    state, torques = (0.0, 0.0, 0.3, 0.05, 0.4, -0.2, 0.1), (5.0, -3.0)
+    exact = np.array(state + torques)
+    for left_command, right_command in commands:
+        state, *torques = two_wheel.integrate_lagged(state, *torques, left_command, right_command, time_constant,
+                                                     dt, 2, machine, push_x=30.0, push_y=-20.0)
+
+        def field(_, s, left=left_command, right=right_command):
+            mechanics = two_wheel.state_derivative(tuple(s[:7]), s[7], s[8], machine, push_x=30.0, push_y=-20.0)
+            return [*mechanics, (left - s[7]) / time_constant, (right - s[8]) / time_constant]
+
+        exact = scipy.integrate.solve_ivp(field, (0, dt), exact, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+        np.testing.assert_allclose([*state, *torques], exact, rtol=0, atol=1e-6)
+    assert abs(state[5]) > 1e-3  # the different commands turned it: the yaw row took part
+
+
+def test_lagging_motors_with_equal_commands_are_the_planar_lagging_motor():
+    p = TwoWheelParams()
+    machine, planar = two_wheel.model(p), physics.model(p.planar())
+    state, torques = (0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0), (0.0, 0.0)
+    flat, torque = (0.0, 0.05, 0.0, 0.0), 0.0
+    for step in range(300):
+        u = 150.0 * math.sin(0.05 * step)
+        state, *torques = two_wheel.integrate_lagged(state, *torques, u / 2, u / 2, 0.02, 0.01, 1, machine)
+        *flat, torque = physics.integrate_lagged(flat, torque, u, 0.02, 0.01, 1, planar)
+        np.testing.assert_allclose([state[0], state[3], state[4], state[6], sum(torques)], [*flat, torque],
+                                   rtol=0, atol=1e-9)
+
+
+def test_a_batch_of_machines_is_each_machine():
+    """model() of arrays (one machine per env, as drawn from param_ranges) gives each machine's own motion."""
+    machines = [random_params(RNG) for _ in range(6)]
+    arrays = two_wheel.TwoWheelParamsTuple(*np.array([[getattr(m, f) for f in two_wheel.TWO_WHEEL_FIELDS]
+                                                       for m in machines]).T)
+    states = RNG.uniform(-1, 1, size=(7, 6))
+    left, right = RNG.uniform(-50, 50, (2, 6))
+    batch = two_wheel.rk4_step(tuple(states), left, right, 0.01, two_wheel.model(arrays), np.sin, np.cos)
+    for i, machine in enumerate(machines):
+        single = two_wheel.rk4_step(tuple(states[:, i]), left[i], right[i], 0.01, two_wheel.model(machine))
+        np.testing.assert_allclose([b[i] for b in batch], single, rtol=0, atol=1e-12)

@@ -16,11 +16,13 @@ from segway_gym import SegwayEnv, TwoWheelEnv, TwoWheelVectorEnv
 from segway_gym.control import two_wheel_control
 from segway_gym.envs import paths
 from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS
+from segway_gym.envs.task import PARAMS_INFO
 from segway_gym.envs.two_wheel_task import COST_TERMS, TwoWheelTask
 from segway_gym.sim import two_wheel
 from segway_gym.sim.two_wheel import TwoWheelParams
 
 IDS = segway_gym.TWO_WHEEL_ENV_IDS
+PERFECT_IDS = tuple(env_id for env_id in IDS if "param_ranges" not in TWO_WHEEL_DEFAULTS[env_id])
 
 
 @pytest.mark.filterwarnings("error")
@@ -37,7 +39,9 @@ def test_registration_spaces_and_batch_entry_point(env_id):
     assert isinstance(env.unwrapped, TwoWheelEnv) and env.spec.max_episode_steps == 1000
     assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
     columns = env.unwrapped.task.observation_columns()
-    assert env.observation_space.shape == (len(columns),) == ((6,) if env_id == "SegwayTurn-v0" else (14,))
+    # Riding: 4 sensors and 2 commands; a path: 4 sensors, 2 errors and 4 points; robust: and the last action.
+    shape = {"SegwayTurn-v0": (6,), "SegwayPath-v0": (14,), "SegwayPathRobust-v0": (16,)}[env_id]
+    assert env.observation_space.shape == (len(columns),) == shape
     envs = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
     assert isinstance(envs.unwrapped, TwoWheelVectorEnv)
     assert envs.single_observation_space == env.observation_space
@@ -91,7 +95,7 @@ def test_same_seed_same_episode_and_the_draws_use_np_random(env_id):
     assert not np.array_equal(run(4), run(5))
 
 
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("env_id", PERFECT_IDS)
 def test_env_i_of_the_batch_matches_a_single_env_across_an_autoreset(env_id):
     n, steps = 4, 160
     kwargs = TWO_WHEEL_DEFAULTS[env_id]
@@ -232,8 +236,9 @@ def test_observations_stay_in_the_space_and_info_has_the_same_keys(env_id):
     space = env.observation_space
     rng = np.random.default_rng(0)
     obs, info = env.reset(seed=0)
-    keys = set(info)
+    keys = set(info) - {PARAMS_INFO}  # a reset's own: the episode's machine, where it is drawn
     assert set(COST_TERMS) <= keys and {"cost", "left_torque", "right_torque", "energy"} <= keys
+    assert ("params" in info) == ("param_ranges" in TWO_WHEEL_DEFAULTS[env_id])
     episodes = 0
     for _ in range(3000):
         obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
@@ -337,6 +342,7 @@ def test_the_linearisation_matches_finite_differences_of_the_model():
 @pytest.mark.parametrize("env_id", IDS)
 def test_lqr_rides_and_follows_every_episode(env_id):
     kwargs = TWO_WHEEL_DEFAULTS[env_id]
+    path = kwargs.get("goal") == "path"
     policy = two_wheel_control.two_wheel_baseline("lqr", kwargs)
     envs = TwoWheelVectorEnv(20, **kwargs)
     obs, _ = envs.reset(seed=11)
@@ -345,12 +351,12 @@ def test_lqr_rides_and_follows_every_episode(env_id):
     for _ in range(1000):
         obs, _, terminated, _, info = envs.step(policy(obs))
         fell |= terminated
-        errors.append(obs[:, 4] if env_id == "SegwayPath-v0" else obs[:, 3] - info["yaw_rate_command"])
+        errors.append(obs[:, 4] if path else obs[:, 3] - info["yaw_rate_command"])
     assert not fell.any()
     errors = np.array(errors)[100:]
-    if env_id == "SegwayPath-v0":
+    if path:
         assert np.sqrt(np.mean(errors ** 2)) < 0.1  # m off the path
-        assert info["progress"].min() > 8.0  # m in 10 s at 1 m/s
+        assert info["progress"].min() > 7.5  # m in 10 s at 1 m/s (pushes, on the robust machines, slow it)
     else:
         assert np.median(np.abs(errors)) < 0.05  # rad/s off the commanded yaw rate
     zero = two_wheel_control.two_wheel_baseline("zero", kwargs)
@@ -487,9 +493,9 @@ def test_a_noisy_batch_of_one_draws_what_the_single_env_draws(env_id):
     obs, _ = env.reset(seed=3)
     batch_obs, _ = vec.reset(seed=3)
     np.testing.assert_array_equal(batch_obs[0], obs)
-    policy = two_wheel_control.two_wheel_baseline("lqr", TWO_WHEEL_DEFAULTS[env_id])
+    policy = two_wheel_control.two_wheel_baseline("lqr", kwargs)
     for _ in range(200):
-        action = policy(obs[:-2])
+        action = policy(obs)
         obs, reward, terminated, _, info = env.step(action)
         batch_obs, batch_reward, *_ = vec.step(action[None])
         np.testing.assert_allclose(vec.state[0], env.state, rtol=0, atol=1e-12)
@@ -536,3 +542,88 @@ def test_bad_disturbances_are_refused_naming_them(kwargs, name):
     np.testing.assert_array_equal(twin.step(a)[0], clone.step(a)[0])
     with pytest.raises(ValueError, match=name):
         TwoWheelEnv(**kwargs)
+
+
+# The robust models: SegwayPathRobust-v0 -------------------------------------------------------------
+
+ROBUST = TWO_WHEEL_DEFAULTS["SegwayPathRobust-v0"]
+
+
+def test_a_robust_batch_of_one_is_the_single_env_across_resets():
+    """Machines, pushes, lagging motors and every draw: a batch of one and the single env ride the same
+    episodes, through autoresets (the batch) and resets (the single env)."""
+    horizon = 250
+    env, vec = TwoWheelEnv(**ROBUST), TwoWheelVectorEnv(1, max_episode_steps=horizon, **ROBUST)
+    policy = two_wheel_control.two_wheel_baseline("lqr", ROBUST)
+    obs, info = env.reset(seed=5)
+    batch_obs, batch_info = vec.reset(seed=5)
+    np.testing.assert_array_equal(batch_obs[0], obs)
+    assert {k: v[0] for k, v in batch_info["params"].items()} == info["params"]
+    machines, pushes, steps = [info["params"]], 0, 0
+    for _ in range(4 * (horizon + 1) + 3):
+        action = policy(obs)
+        batch_obs, batch_reward, batch_terminated, batch_truncated, batch_info = vec.step(action[None])
+        if steps == horizon:  # the batch restarts this env now (its action ignored); the single env resets
+            obs, info = env.reset()
+            machines.append(info["params"])
+            assert vec.machines == {k: np.array([v]) for k, v in info["params"].items()}
+            steps = 0
+        else:
+            obs, reward, terminated, _, info = env.step(action)
+            steps += 1
+            assert batch_reward[0] == pytest.approx(reward, abs=1e-12) and batch_terminated[0] == terminated
+            assert batch_truncated[0] == (steps == horizon) and not terminated
+            for key, value in info.items():
+                assert batch_info[key][0] == pytest.approx(value, abs=1e-9), key
+            pushes += info["push_force_x"] != 0.0
+        np.testing.assert_allclose(vec.state[0], env.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch_obs[0], obs, rtol=0, atol=1e-6)
+    assert len(machines) == 5 and len({m["body_mass"] for m in machines}) == 5
+    assert pushes > 0
+
+
+def test_the_robust_machines_pushes_and_motors_are_what_the_arguments_say():
+    ranges = ROBUST["param_ranges"]
+    kwargs = {**ROBUST, "push_rate": 2.0}  # pushes every half second, so that a few episodes show many
+    env, policy = TwoWheelEnv(**kwargs), two_wheel_control.two_wheel_baseline("lqr", kwargs)
+    masses, angles, magnitudes, starts = [], [], [], 0
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        for name, (low, high) in ranges.items():
+            assert low <= info["params"][name] <= high, name
+        assert env.params.as_dict() == info["params"]
+        masses.append(info["params"]["body_mass"])
+        pushing = False
+        for _ in range(300):
+            obs, _, terminated, _, info = env.step(policy(obs))
+            force = np.hypot(info["push_force_x"], info["push_force_y"])
+            if force > 0 and not pushing:
+                starts += 1
+                magnitudes.append(force)
+                angles.append(math.atan2(info["push_force_y"], info["push_force_x"]))
+            pushing = force > 0
+            if terminated:
+                break
+    assert np.ptp(masses) > 0.5 * np.ptp(ranges["body_mass"])
+    assert starts > 20 and all(50.0 <= m <= 150.0 for m in magnitudes)
+    assert {int(a // (math.pi / 2)) for a in angles} == {-2, -1, 0, 1}  # from every side
+    # Each motor lags its command (20 ms): the first step's torque is a fraction of it; none of the machine's
+    # torque noise or delay here, so it is exact.
+    env = TwoWheelEnv(**{**ROBUST, "torque_noise": 0.0, "action_delay": 0, "param_ranges": {}})
+    env.reset(seed=0)
+    *_, info = env.step(np.array([1.0, -0.5], dtype=np.float32))
+    lag = 1.0 - math.exp(-0.01 / 0.02)
+    assert info["left_torque"] == pytest.approx(100.0 * lag) and info["right_torque"] == pytest.approx(-50.0 * lag)
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [({"param_ranges": {"body_length": [1, 2]}}, "TwoWheelParams"),
+                                              ({"param_ranges": {"body_mass": [2, 1]}}, "param_ranges"),
+                                              ({"motor_time_constant": -0.1}, "motor_time_constant"),
+                                              ({"push_rate": -1}, "push_rate"),
+                                              ({"push_force": [100, 50]}, "push_force"),
+                                              ({"push_duration": 0}, "push_duration")])
+def test_bad_robust_arguments_are_refused_naming_them(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        TwoWheelEnv(goal="path", **kwargs)
+    with pytest.raises(ValueError, match=name):
+        TwoWheelVectorEnv(2, goal="path", **kwargs)

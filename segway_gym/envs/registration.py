@@ -73,7 +73,37 @@ PATH_DEFAULTS = {
 }
 """The keyword arguments of ``SegwayPath-v0``: follow a path on the floor."""
 
-TWO_WHEEL_DEFAULTS = {"SegwayTurn-v0": {"goal": "ride"}, "SegwayPath-v0": PATH_DEFAULTS}
+TWO_WHEEL_ROBUST_DEFAULTS = {
+    # SegwayRobust-v0's machines and sensors, on two wheels: the same riders (50-120 kg, the centre of gravity
+    # 0.7-0.9 m above the axle), the body's roll inertia ranging as its pitch inertia (a body as wide as deep),
+    # its yaw inertia with the rider's mass; each motor half of the planar motor's range. Both tyres draw one
+    # radius: a left/right mismatch is not modelled.
+    "param_ranges": {
+        "body_mass": [85.0, 155.0],
+        "body_height": [0.7, 0.9],
+        "body_pitch_inertia": [14.0, 42.0],
+        "body_roll_inertia": [14.0, 42.0],
+        "body_yaw_inertia": [1.5, 3.5],
+        "wheel_radius": [0.23, 0.25],
+        "max_torque": [90.0, 110.0],
+    },
+    # The IMU's tilt (0.2°) and pitch rate, the gyro's yaw rate and the encoders' speed, each with the planar
+    # robust default's noise, and its IMU mounting bias.
+    "obs_noise": [0.003, 0.02, 0.02, 0.02],
+    "tilt_bias": 0.02,
+    "motor_time_constant": 0.02,  # s, each drive's torque response
+    "action_delay": 1,  # one 10 ms control step
+    "torque_noise": 2.0,  # N·m: 2 % of each motor's limit
+    "push_rate": 0.2,  # a shove every 5 s on average, now from any side
+    "push_force": [50.0, 150.0],
+    "push_duration": 0.2,
+    "observe_actions": 1,
+}
+"""The keyword arguments that ``SegwayPathRobust-v0`` adds to ``SegwayPath-v0``: SegwayRobust-v0's disturbances on
+two wheels (``docs/physics.md``, "The robust two-wheeled machine")."""
+
+TWO_WHEEL_DEFAULTS = {"SegwayTurn-v0": {"goal": "ride"}, "SegwayPath-v0": PATH_DEFAULTS,
+                      "SegwayPathRobust-v0": {**PATH_DEFAULTS, **TWO_WHEEL_ROBUST_DEFAULTS}}
 """Each two-wheeled env id (:class:`~segway_gym.envs.TwoWheelEnv`) and its keyword arguments."""
 
 TWO_WHEEL_ENV_IDS = tuple(TWO_WHEEL_DEFAULTS)
@@ -86,6 +116,8 @@ ENV_SUMMARIES = {
     "SegwayGoto-v0": "go to a target on the track and stop there",
     "SegwayTurn-v0": "two wheels, two motors, on a floor: ride at the speed and yaw rate a rider asks for",
     "SegwayPath-v0": "two wheels, two motors, on a floor: follow a smooth path drawn for each episode",
+    "SegwayPathRobust-v0": "the path on a real two-wheeled machine: drawn machines, noisy sensors, lagging, late, "
+                           "noisy motors, pushes from any side",
 }
 """One line on what each registered id is: the docs' env pages, the README's table, ``segway-gym envs``."""
 

@@ -13,10 +13,11 @@ from gymnasium.error import ResetNeeded
 from segway_gym.envs import commands, paths
 from segway_gym.envs.actions import validate_vector
 from segway_gym.envs.step import in_bounds
-from segway_gym.envs.task import OBSERVATION_BOUND, check_options, check_render_mode, warn_diverged
+from segway_gym.envs.task import OBSERVATION_BOUND, PARAMS_INFO, check_options, check_render_mode, warn_diverged
 from segway_gym.envs.two_wheel_step import actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
+from segway_gym.sim.disturbances import push_at
 from segway_gym.sim.two_wheel import TwoWheelParams
 
 TRAIL_LENGTH = 2000
@@ -48,6 +49,12 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``SegwayPath-v0`` (``goal="path"``): follow a path on the floor, a smooth
       road of bends (radius at least 2.5 m) drawn from the seed for each episode
       (:mod:`segway_gym.envs.paths`), at 1 m/s, staying on it and upright.
+    * ``SegwayPathRobust-v0``: the same path on a real machine, SegwayRobust-v0's
+      disturbances on two wheels: each episode's machine drawn (riders of 50-120 kg),
+      a noisy, biased IMU and gyro, motors that lag 20 ms, act one step late and
+      ripple, pushes on the body from any side every 5 s on average, and the last
+      action observed (the arguments below; ``docs/physics.md``, "The robust
+      two-wheeled machine").
 
     ## Action Space
 
@@ -102,10 +109,13 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``info`` holds the seven cost terms (``cost_tilt``, ``cost_tilt_rate``,
     ``cost_speed``, ``cost_yaw_rate``, ``cost_cross_track``, ``cost_heading``,
-    ``cost_torque``), their sum ``cost``, the wheels' torques ``left_torque``
-    and ``right_torque`` (N·m) and the mechanical ``energy`` (J); riding,
-    ``speed_command`` and ``yaw_rate_command``, the commands the step was scored
-    against; on a path, ``progress``, the metres along the path reached.
+    ``cost_torque``), their sum ``cost``, the wheels' applied torques
+    ``left_torque`` and ``right_torque`` (N·m) and the mechanical ``energy`` (J);
+    riding, ``speed_command`` and ``yaw_rate_command``, the commands the step was
+    scored against; on a path, ``progress``, the metres along the path reached;
+    with pushes, ``push_force_x`` and ``push_force_y`` (N, the floor's axes) of
+    the step. With ``param_ranges``, a reset's info has the episode's machine
+    under ``params`` (a dict of its fields), which ``env.params`` also gives.
 
     ## Starting State
 
@@ -165,7 +175,21 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``torque_noise``: N·m; standard deviation of Gaussian noise on each motor's
       command, every step, the two apart.
     * ``action_delay``: control steps between an action and the torques it commands.
+    * ``motor_time_constant``: s; each motor's applied torque follows its command
+      as a first-order lag, integrated exactly with the mechanics (default 0: at once).
     * ``observe_actions``: append the last k actions to the observation (above).
+
+    And the machine's, also off by default (as the planar envs' of the same names):
+
+    * ``param_ranges``: ``{field: [low, high]}`` of
+      :class:`~segway_gym.sim.two_wheel.TwoWheelParams` fields; each episode's
+      machine draws them uniformly, the rest are ``params``'. Both wheels draw one
+      radius: a left/right tyre mismatch is not modelled.
+    * ``push_rate``: pushes per second on the body's centre of gravity (a Poisson
+      process while none acts; default 0: none), each of magnitude uniform in
+      ``push_force`` (N, default [50, 150]), in a horizontal direction uniform
+      around the circle, lasting ``push_duration`` (s, default 0.2). Their
+      generalised forces come by virtual work (``docs/physics.md``).
 
     And ``render_mode``: None, ``"human"`` or ``"rgb_array"``: a view of the floor
     from above with the path and the machine's trail, beside a side view of its
@@ -177,8 +201,10 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: Initial version: the two-wheeled model of ``docs/physics.md``, the
-      perfect machine by default; the sensors' and the motors' disturbances as
-      arguments (the machine's ranges, a motor lag and pushes are not modelled yet).
+      perfect machine by default; the sensors', the motors' and the machine's
+      disturbances as arguments, and ``SegwayPathRobust-v0`` with them on. (The
+      first release of SegwayTurn-v0 and SegwayPath-v0 had no machine ranges,
+      motor lag or pushes; their default episodes are unchanged.)
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -190,10 +216,13 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
         self.observation_space = task.observation_space()
         self.action_space = task.action_space()
+        self._params = task.params  # the episode's machine
         self._machine = two_wheel.model(task.params)
         self._riding = task.goal == "ride"
         self._state: tuple[float, ...] | None = None
-        self._torques = (0.0, 0.0)
+        self._torques = (0.0, 0.0)  # the applied torques (N·m): the lagging motors' state
+        self._push = (0, 0, 0.0, 0.0)  # the current or next push: start step, end step, force x, y (N)
+        self._force = (0.0, 0.0)  # this step's push (N, floor axes)
         self._history = [(0.0, 0.0)] * task.history_length  # the last actions, most recent first
         self._tilt_bias = 0.0
         self._schedules = None  # riding: the speed's and the yaw rate's (starts, levels)
@@ -215,7 +244,8 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def params(self) -> TwoWheelParams:
-        return self.task.params
+        """The machine of the current episode (the nominal one unless ``param_ranges`` draws it)."""
+        return self._params
 
     @property
     def path(self) -> np.ndarray | None:
@@ -244,7 +274,12 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
             self._index, self._window = 0, (0, len(self._path))  # the first search: the whole path
         if episode.tilt_bias is not None:
             self._tilt_bias = float(episode.tilt_bias[0])
-        self._torques = (0.0, 0.0)
+        if episode.machine is not None:
+            self._params = self.task.machine_of(episode.machine[:, 0])
+            self._machine = two_wheel.model(self._params)
+        if episode.push is not None:
+            self._push = tuple(v[0].item() for v in episode.push)
+        self._torques = self._force = (0.0, 0.0)
         self._history = [(0.0, 0.0)] * len(self._history)
         self._elapsed_steps = 0
         self._trail.clear()
@@ -253,6 +288,8 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         earned = outcome(self._state, *errors, 0.0, 0.0, self.task.weights, self._machine, math.cos, min)
         obs = self._observation(errors, extra, False)
         info = self._info(earned, self._references)
+        if episode.machine is not None:
+            info[PARAMS_INFO] = self._params.as_dict()
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -262,23 +299,28 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ResetNeeded("Call reset() before step().")
         left_action, right_action = validate_vector(action, 2)  # validates before anything changes
         task = self.task
-        max_torque = task.params.max_torque
+        max_torque = self._params.max_torque
         history = self._history
         history.insert(0, (left_action, right_action))
         history.pop()
         left_command, right_command = history[task.action_delay]
-        # The step's draws, in the batch's order: the torque noise, then the sensor's.
+        # The step's draws, in the batch's order: the torque noise, the next push, then the sensor's.
         noise = self.np_random.standard_normal(2).tolist() if task.torque_noise > 0 else (0.0, 0.0)
+        start, end, push_x, push_y = self._push
+        now = self._elapsed_steps
+        self._force = force = (push_at(now, start, end, push_x), push_at(now, start, end, push_y))
+        moving = (self._torques[0], self._torques[1], left_command, right_command, max_torque, *noise,
+                  task.torque_noise, *force, task.motor_time_constant, task.dt, task.substeps, self._machine)
         try:
-            state, left, right = actuate(self._state, left_command, right_command, max_torque, *noise,
-                                         task.torque_noise, task.dt, task.substeps, self._machine, math.sin,
-                                         math.cos, min, max)
+            state, left, right = actuate(self._state, *moving, math.sin, math.cos, min, max)
         except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
             with np.errstate(all="ignore"):
-                state, left, right = actuate(tuple(np.float64(v) for v in self._state), left_command, right_command,
-                                             max_torque, *noise, task.torque_noise, task.dt, task.substeps,
-                                             self._machine, np.sin, np.cos, min, max)
-            state = tuple(float(v) for v in state)
+                state, left, right = actuate(tuple(np.float64(v) for v in self._state), *moving, np.sin, np.cos,
+                                             min, max)
+            state, left, right = tuple(float(v) for v in state), float(left), float(right)
+        if task.pushes.enabled and self._elapsed_steps + 1 == end:
+            self._push = tuple(v[0].item() for v in task.pushes.floor_schedule(self.np_random, np.array([end]),
+                                                                               task.dt))
         self._state, self._torques = state, (left, right)
         self._elapsed_steps += 1
         scored = self._references
@@ -337,7 +379,7 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.array(values, dtype=np.float32)
 
     def _info(self, earned, scored) -> dict[str, float]:
-        info = step_info(earned, *self._torques)
+        info = step_info(earned, *self._torques, self._force if self.task.pushes.enabled else None)
         if self._riding:
             info["speed_command"], info["yaw_rate_command"] = scored
         else:
@@ -357,7 +399,7 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             from segway_gym.envs.two_wheel_rendering import TwoWheelRenderer
 
-            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], caption=self._env_id())
+            self._renderer = TwoWheelRenderer(self._params, self.metadata["render_fps"], caption=self._env_id())
         self._renderer.draw(self._state, self._torques, self._elapsed_steps * self.task.dt, trail=self._trail,
                             path=self._path,
                             commands=self._references if self._riding else None)

@@ -25,8 +25,8 @@ batch with numpy arrays and numpy's.
 >>> import math
 >>> from segway_gym.sim import two_wheel
 >>> machine = two_wheel.model(two_wheel.TwoWheelParams())
->>> state, left, right = actuate((0.0,) * 7, 0.5, -0.5, 100.0, 0.0, 0.0, 0.0, 0.01, 1, machine, math.sin,
-...                             math.cos, min, max)
+>>> state, left, right = actuate((0.0,) * 7, 0.0, 0.0, 0.5, -0.5, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, 1,
+...                             machine, math.sin, math.cos, min, max)
 >>> left, right, state[5] < 0                   # the left wheel forwards, the right back: it turns clockwise
 (50.0, -50.0, True)
 """
@@ -39,14 +39,19 @@ from segway_gym.sim import two_wheel
 from segway_gym.sim.disturbances import motor_command
 
 
-def actuate(state, left_command, right_command, max_torque, left_noise, right_noise, torque_noise, dt, substeps,
-            machine, sin, cos, minimum, maximum):
-    """One step of the machine: ``(state after dt, left torque, right torque)`` (N·m). Each motor's torque is its
-    command (the action of ``action_delay`` steps ago) × ``max_torque`` plus ``torque_noise`` × its standard
-    normal draw, saturated at ±max_torque (the planar envs' motor), held over the step."""
+def actuate(state, left_torque, right_torque, left_command, right_command, max_torque, left_noise, right_noise,
+            torque_noise, push_x, push_y, time_constant, dt, substeps, machine, sin, cos, minimum, maximum):
+    """One step of the machine: ``(state after dt, left torque, right torque)`` (N·m). Each motor's command is its
+    action (that of ``action_delay`` steps ago) × ``max_torque`` plus ``torque_noise`` × its standard normal draw,
+    saturated at ±max_torque (the planar envs' motor). With ``time_constant`` > 0 each applied torque (from
+    ``left_torque``, ``right_torque``) lags its command (:func:`~segway_gym.sim.two_wheel.integrate_lagged`); else
+    the commands act at once, held over the step. The push (N, floor axes) is held."""
     left = motor_command(left_command, max_torque, left_noise, torque_noise, minimum, maximum)
     right = motor_command(right_command, max_torque, right_noise, torque_noise, minimum, maximum)
-    return two_wheel.integrate(state, left, right, dt, substeps, machine, sin, cos), left, right
+    if time_constant > 0:
+        return two_wheel.integrate_lagged(state, left_torque, right_torque, left, right, time_constant, dt, substeps,
+                                          machine, sin, cos, push_x, push_y)
+    return two_wheel.integrate(state, left, right, dt, substeps, machine, sin, cos, push_x, push_y), left, right
 
 
 def sense(state, tilt_bias, noise, obs_noise):
@@ -70,10 +75,13 @@ def outcome(state, speed_error, yaw_rate_error, cross_track, heading_error, left
     return (*terms, cost, reward_from_cost(cost, weights, minimum), two_wheel.mechanical_energy(state, machine, cos))
 
 
-def step_info(earned, left_torque, right_torque) -> dict:
+def step_info(earned, left_torque, right_torque, push=None) -> dict:
     """The info of a step (or a reset): the seven cost terms by name, their sum ``cost``, each wheel's applied
-    torque (N·m) and the mechanical ``energy`` (J), from :func:`outcome`'s tuple ``earned``; floats for one env,
-    arrays for a batch."""
+    torque (N·m) and the mechanical ``energy`` (J), from :func:`outcome`'s tuple ``earned``; with pushes on, the
+    step's ``push_force_x`` and ``push_force_y`` (N, floor axes) from ``push``. Floats for one env, arrays for a
+    batch."""
     info = dict(zip(COST_TERMS, earned[:7], strict=True))
     info.update(cost=earned[7], left_torque=left_torque, right_torque=right_torque, energy=earned[9])
+    if push is not None:
+        info["push_force_x"], info["push_force_y"] = push
     return info

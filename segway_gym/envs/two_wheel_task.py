@@ -21,7 +21,7 @@ from gymnasium import spaces
 from segway_gym.envs.commands import CommandModel
 from segway_gym.envs.paths import PathModel
 from segway_gym.envs.task import MAX_EPISODE_STEPS, MAX_START_RATE, OBSERVATION_BOUND
-from segway_gym.sim.disturbances import SensorModel
+from segway_gym.sim.disturbances import ActuatorModel, PushModel, SensorModel, TwoWheelRandomization
 from segway_gym.sim.params import as_params
 from segway_gym.sim.two_wheel import STATE_NAMES, TwoWheelParams
 from segway_gym.sim.validation import integer, interval, non_negative, number, numbers, positive
@@ -102,6 +102,8 @@ class TwoWheelEpisodes:
     yaw_rate_command: tuple[np.ndarray, np.ndarray] | None = None
     path: np.ndarray | None = None
     tilt_bias: np.ndarray | None = None  # (count,): each episode's pitch offset (rad), where tilt_bias > 0
+    machine: np.ndarray | None = None  # (len(param_ranges), count): the drawn fields, where param_ranges is set
+    push: tuple[np.ndarray, ...] | None = None  # the first pushes (start, end, force_x, force_y), where push_rate > 0
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,17 @@ class TwoWheelTask:
     """N·m: standard deviation of Gaussian noise on each motor's torque command, every step, apart."""
     action_delay: int = 0
     """Control steps between an action and the torques it commands."""
+    motor_time_constant: float = 0.0
+    """s: each motor's torque follows its command as a first-order lag (0: at once)."""
+    param_ranges: tuple[tuple[str, float, float], ...] = ()
+    """``{field: [low, high]}`` of :class:`~segway_gym.sim.two_wheel.TwoWheelParams` fields: each episode's machine
+    draws them uniformly (the rest is ``params``')."""
+    push_rate: float = 0.0
+    """Pushes per second on the body's centre of gravity, in any horizontal direction (0: none)."""
+    push_force: tuple[float, float] = (50.0, 150.0)
+    """N: [low, high] of each push's magnitude."""
+    push_duration: float = 0.2
+    """s: how long each push lasts."""
     observe_actions: int = 0
     """How many of the last actions (pairs, most recent first) follow in the observation."""
     weights: TwoWheelWeights = field(default_factory=TwoWheelWeights)
@@ -167,6 +180,14 @@ class TwoWheelTask:
         set_(self, "tilt_bias", non_negative("tilt_bias", self.tilt_bias, 1.0, "rad"))
         set_(self, "torque_noise", non_negative("torque_noise", self.torque_noise, 1e4, "N·m"))
         set_(self, "action_delay", integer("action_delay", self.action_delay, 0, 100))
+        # The planar models validate them, as they do the planar envs' arguments of the same names.
+        lag = ActuatorModel(motor_time_constant=self.motor_time_constant).motor_time_constant
+        set_(self, "motor_time_constant", lag)
+        set_(self, "param_ranges", TwoWheelRandomization(self.param_ranges).param_ranges)
+        pushes = PushModel(self.push_rate, self.push_force, self.push_duration)
+        set_(self, "push_rate", pushes.push_rate)
+        set_(self, "push_force", pushes.push_force)
+        set_(self, "push_duration", pushes.push_duration)
         set_(self, "observe_actions", integer("observe_actions", self.observe_actions, 0, 100))
         for name, model in (("weights", TwoWheelWeights), ("path", PathModel)):
             if not isinstance(getattr(self, name), model):
@@ -202,13 +223,30 @@ class TwoWheelTask:
                 "speed_range": list(self.speed_range), "yaw_rate_range": list(self.yaw_rate_range),
                 "command_hold": list(self.command_hold), "obs_noise": list(self.obs_noise), "tilt_bias": self.tilt_bias,
                 "torque_noise": self.torque_noise, "action_delay": self.action_delay,
-                "observe_actions": self.observe_actions, **self.weights.as_dict(), **self.path.env_kwargs()}
+                "motor_time_constant": self.motor_time_constant, **self.machine.env_kwargs(),
+                **self.pushes.env_kwargs(), "observe_actions": self.observe_actions, **self.weights.as_dict(),
+                **self.path.env_kwargs()}
 
     # Derived settings -------------------------------------------------------------------------
     @property
     def duration(self) -> float:
         """s: the registered episode, ``MAX_EPISODE_STEPS`` steps of dt (what the schedules and paths cover)."""
         return MAX_EPISODE_STEPS * self.dt
+
+    @cached_property
+    def machine(self) -> TwoWheelRandomization:
+        """The ranges each episode's machine is drawn from (off unless ``param_ranges`` names fields)."""
+        return TwoWheelRandomization(self.param_ranges)
+
+    @cached_property
+    def pushes(self) -> PushModel:
+        """The pushes on the body (off unless ``push_rate`` > 0)."""
+        return PushModel(self.push_rate, self.push_force, self.push_duration)
+
+    @property
+    def perfect_machine(self) -> bool:
+        """True when every episode has the nominal machine, motors that act at once and no pushes."""
+        return not (self.machine.enabled or self.motor_time_constant > 0 or self.pushes.enabled)
 
     @property
     def history_length(self) -> int:
@@ -279,29 +317,45 @@ class TwoWheelTask:
         return array
 
     @cached_property
-    def _layout(self) -> tuple[int, int]:
-        """The width of an episode's uniforms: 7 for the start, then the commands' or the path's."""
+    def _layout(self) -> tuple[int, int, int, int, int]:
+        """Where an episode's uniforms go: the start (7), the commands' or the path's, then (where they are on,
+        after the draws of the envs without them) the tilt bias, the machine, the first push; the total width."""
         task = sum(command.draws for command in self.commands) if self.goal == "ride" else self.path.draws
-        return 7, 7 + task + (1 if self.tilt_bias > 0 else 0)  # the bias last: other envs draw as they did
+        bias_from = 7 + task
+        machine_from = bias_from + (1 if self.tilt_bias > 0 else 0)
+        push_from = machine_from + self.machine.draws
+        return 7, bias_from, machine_from, push_from, push_from + (self.pushes.draws if self.pushes.enabled else 0)
 
     def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None
                         ) -> TwoWheelEpisodes:
         """The draws of ``count`` new episodes, in one call and one layout that both envs share: per episode
-        the start, then the speed's and the yaw rate's schedules, or the path. A given ``start`` replaces the
-        drawn one (the draws are the same)."""
-        start_width, width = self._layout
+        the start, then the speed's and the yaw rate's schedules, or the path, then the disturbances' that are on.
+        A given ``start`` replaces the drawn one (the draws are the same)."""
+        start_width, bias_from, machine_from, push_from, width = self._layout
         uniforms = rng.random((count, width))
         if start is None:
             noise = np.asarray(self.reset_noise)
             start = -noise + 2.0 * noise * uniforms[:, :start_width]
-        bias = None
-        if self.tilt_bias > 0:
-            bias = SensorModel(tilt_bias=self.tilt_bias).bias_from_uniforms(uniforms[:, -1])  # the planar IMU's
-            uniforms = uniforms[:, :-1]
+        drawn = {}
+        if self.tilt_bias > 0:  # the planar IMU's
+            drawn["tilt_bias"] = SensorModel(tilt_bias=self.tilt_bias).bias_from_uniforms(uniforms[:, bias_from])
+        if self.machine.enabled:
+            drawn["machine"] = self.machine.from_uniforms(uniforms[:, machine_from:push_from])
+        if self.pushes.enabled:
+            drawn["push"] = self.pushes.floor_from_uniforms(np.zeros(count, dtype=np.int64),
+                                                            uniforms[:, push_from:width], self.dt)
         if self.goal == "path":
-            return TwoWheelEpisodes(start, path=self.path.from_uniforms(uniforms[:, start_width:], self.duration),
-                                    tilt_bias=bias)
+            return TwoWheelEpisodes(start, path=self.path.from_uniforms(uniforms[:, start_width:bias_from],
+                                                                       self.duration), **drawn)
         speed, yaw_rate = self.commands
         middle = start_width + speed.draws
         return TwoWheelEpisodes(start, speed.from_uniforms(uniforms[:, start_width:middle], self.dt),
-                                yaw_rate.from_uniforms(uniforms[:, middle:], self.dt), tilt_bias=bias)
+                                yaw_rate.from_uniforms(uniforms[:, middle:bias_from], self.dt), **drawn)
+
+    def machine_of(self, values) -> TwoWheelParams:
+        """The machine of an episode whose drawn fields are ``values`` (one per ``param_ranges`` field)."""
+        return self.machine.machine(self.params, values)
+
+    def machine_array(self, count: int) -> np.ndarray:
+        """The nominal machine repeated for ``count`` envs, shape (len(TWO_WHEEL_FIELDS), count)."""
+        return np.repeat(np.array(dataclasses.astuple(self.params))[:, None], count, axis=1)

@@ -16,6 +16,7 @@ from segway_gym.envs.step import in_bounds
 from segway_gym.envs.task import (
     MAX_EPISODE_STEPS,
     OBSERVATION_BOUND,
+    PARAMS_INFO,
     batch_reset_mask,
     check_options,
     check_render_mode,
@@ -24,6 +25,8 @@ from segway_gym.envs.task import (
 from segway_gym.envs.two_wheel_step import actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
+from segway_gym.sim.disturbances import push_at
+from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS, TwoWheelParamsTuple
 from segway_gym.sim.validation import integer
 
 
@@ -63,11 +66,16 @@ class TwoWheelVectorEnv(VectorEnv):
         self.single_action_space = task.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._machine = two_wheel.model(task.params)
         self._riding = task.goal == "ride"
         n = self.num_envs
+        self._machines = task.machine_array(n)  # (len(TWO_WHEEL_FIELDS), n): each env's machine of its episode
+        self._machine_rows = task.machine.rows
+        self._machine = two_wheel.model(task.params)  # arrays per env once param_ranges draws the machines
+        self._max_torque = task.params.max_torque
         self._state: np.ndarray | None = None  # (7, n)
-        self._torques = np.zeros((2, n))
+        self._torques = np.zeros((2, n))  # the applied torques (N·m): the lagging motors' state
+        self._push = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n))
+        self._force = np.zeros((2, n))  # this step's push on each env (N, floor axes)
         self._history = np.zeros((task.history_length, 2, n))  # the last actions, most recent first
         self._tilt_bias = np.zeros(n)
         self._torque_noise = np.zeros((n, 2))  # this step's standard normal draws
@@ -96,7 +104,13 @@ class TwoWheelVectorEnv(VectorEnv):
 
     @property
     def params(self):
+        """The nominal machine (each env's own machine is in ``machines``)."""
         return self.task.params
+
+    @property
+    def machines(self) -> dict[str, np.ndarray]:
+        """Each env's machine of its current episode: {field: array (num_envs,)} (copies)."""
+        return {name: row.copy() for name, row in zip(TWO_WHEEL_FIELDS, self._machines, strict=True)}
 
     @property
     def paths(self) -> np.ndarray | None:
@@ -121,6 +135,8 @@ class TwoWheelVectorEnv(VectorEnv):
         index = np.flatnonzero(mask)
         self._begin_episodes(index, start)
         obs, _, _, info = self._observe(np.zeros((2, self.num_envs)))
+        if self.task.machine.enabled:
+            info[PARAMS_INFO] = self.machines
         return obs, info
 
     def _begin_episodes(self, index: np.ndarray, start: np.ndarray | None) -> None:
@@ -128,9 +144,17 @@ class TwoWheelVectorEnv(VectorEnv):
         episodes = self.task.sample_episodes(self.np_random, len(index), start)
         self._state[:, index] = episodes.start.T
         self._torques[:, index] = 0.0
+        self._force[:, index] = 0.0
         self._history[:, :, index] = 0.0
         if episodes.tilt_bias is not None:
             self._tilt_bias[index] = episodes.tilt_bias
+        if episodes.machine is not None:
+            self._machines[np.ix_(self._machine_rows, index)] = episodes.machine
+            self._machine = two_wheel.model(TwoWheelParamsTuple(*self._machines))
+            self._max_torque = self._machines[TWO_WHEEL_FIELDS.index("max_torque")]
+        if episodes.push is not None:
+            for array, values in zip(self._push, episodes.push, strict=True):
+                array[index] = values
         self._steps[index] = 0
         self._prev_done[index] = False
         if self._riding:
@@ -154,17 +178,32 @@ class TwoWheelVectorEnv(VectorEnv):
         history = self._history
         history[1:] = history[:-1]
         history[0] = a
-        # The step's draws, in the single env's order: the torque noise (of the envs that go on), new episodes,
-        # then the sensors' noise.
+        # The step's draws, in the single env's order: the torque noise (of the envs that go on), the next pushes,
+        # new episodes, then the sensors' noise.
         if task.torque_noise > 0:
             rows = np.arange(self.num_envs) if index is None else np.flatnonzero(~self._prev_done)
             self._torque_noise[rows] = self.np_random.standard_normal((len(rows), 2))
+        next_pushes = None
+        if task.pushes.enabled:
+            start, end, push_x, push_y = self._push
+            self._force[0], self._force[1] = push_at(self._steps, start, end, push_x), push_at(self._steps, start,
+                                                                                                end, push_y)
+            ended = self._steps + 1 == end
+            if index is not None:
+                ended[index] = False
+            if ended.any():  # drawn now, put in place once this step's push has acted
+                next_pushes = ended, task.pushes.floor_schedule(self.np_random, end[ended], task.dt)
         commanded = history[task.action_delay]
         with np.errstate(all="ignore"):
-            moved, left, right = actuate(tuple(self._state), commanded[0], commanded[1], task.params.max_torque,
-                                         self._torque_noise[:, 0], self._torque_noise[:, 1], task.torque_noise,
-                                         task.dt, task.substeps, self._machine, np.sin, np.cos, np.minimum,
-                                         np.maximum)
+            moved, left, right = actuate(tuple(self._state), self._torques[0], self._torques[1], commanded[0],
+                                         commanded[1], self._max_torque, self._torque_noise[:, 0],
+                                         self._torque_noise[:, 1], task.torque_noise, self._force[0], self._force[1],
+                                         task.motor_time_constant, task.dt, task.substeps, self._machine, np.sin,
+                                         np.cos, np.minimum, np.maximum)
+        if next_pushes is not None:
+            ended, values = next_pushes
+            for array, value in zip(self._push, values, strict=True):
+                array[ended] = value
         self._state[:] = moved
         self._torques[0], self._torques[1] = left, right
         self._steps += 1
@@ -222,7 +261,8 @@ class TwoWheelVectorEnv(VectorEnv):
         if not self._warned_divergence and not np.isfinite(earned[9]).all():
             self._warned_divergence = True
             warn_diverged()
-        info = step_info(earned, self._torques[0].copy(), self._torques[1].copy())
+        info = step_info(earned, self._torques[0].copy(), self._torques[1].copy(),
+                         (self._force[0].copy(), self._force[1].copy()) if task.pushes.enabled else None)
         if self._riding:
             info["speed_command"], info["yaw_rate_command"] = self._scored[0].copy(), self._scored[1].copy()
         else:
@@ -241,7 +281,7 @@ class TwoWheelVectorEnv(VectorEnv):
         shown = len(self._trails)
         if self._renderer is None:
             size = (800, 400) if shown == 1 else (400, 200)
-            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], *size)
+            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], *size)  # nominal size
 
         def frame(i: int) -> np.ndarray:
             self._renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt,

@@ -22,10 +22,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from segway_gym.sim.params import PARAM_FIELDS, PARAM_LIMITS, SegwayParams
+from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS
 from segway_gym.sim.validation import integer, interval, non_negative, numbers, positive
 
 
@@ -44,6 +46,10 @@ class MachineRandomization:
     """``{field: [low, high]}`` (or (field, low, high) triples), in the field's unit; each range inside
     :data:`~segway_gym.sim.params.PARAM_LIMITS`."""
 
+    fields: ClassVar[tuple[str, ...]] = PARAM_FIELDS
+    """The machine's fields that may be drawn, in the order they are drawn."""
+    machine_class: ClassVar[str] = "SegwayParams"
+
     def __post_init__(self) -> None:
         ranges = self.param_ranges
         if ranges is None:
@@ -52,16 +58,17 @@ class MachineRandomization:
             ranges = tuple((name, *bounds) if isinstance(bounds, (list, tuple)) else (name, bounds)
                            for name, bounds in ranges.items())
         if not isinstance(ranges, (list, tuple)):
-            raise ValueError(f"param_ranges must map SegwayParams fields to [low, high], got {self.param_ranges!r}")
+            raise ValueError(f"param_ranges must map {self.machine_class} fields to [low, high], "
+                             f"got {self.param_ranges!r}")
         checked = {}
         for item in ranges:
-            if not isinstance(item, (list, tuple)) or len(item) != 3 or item[0] not in PARAM_FIELDS:
-                raise ValueError(f"param_ranges must map SegwayParams fields ({', '.join(PARAM_FIELDS)}) "
+            if not isinstance(item, (list, tuple)) or len(item) != 3 or item[0] not in self.fields:
+                raise ValueError(f"param_ranges must map {self.machine_class} fields ({', '.join(self.fields)}) "
                                  f"to [low, high], got {item!r}")
             name = item[0]
             checked[name] = interval(f"param_ranges[{name!r}]", item[1:], *PARAM_LIMITS)
         # Field order, so that the draws do not depend on how the mapping was written.
-        _set(self, "param_ranges", tuple((name, *checked[name]) for name in PARAM_FIELDS if name in checked))
+        _set(self, "param_ranges", tuple((name, *checked[name]) for name in self.fields if name in checked))
 
     @property
     def enabled(self) -> bool:
@@ -69,8 +76,8 @@ class MachineRandomization:
 
     @property
     def rows(self) -> list[int]:
-        """The randomised fields' indices in :data:`~segway_gym.sim.params.PARAM_FIELDS`."""
-        return [PARAM_FIELDS.index(name) for name, _, _ in self.param_ranges]
+        """The randomised fields' indices in :attr:`fields` (:data:`~segway_gym.sim.params.PARAM_FIELDS`)."""
+        return [self.fields.index(name) for name, _, _ in self.param_ranges]
 
     @property
     def draws(self) -> int:
@@ -89,6 +96,15 @@ class MachineRandomization:
 
     def env_kwargs(self) -> dict:
         return {"param_ranges": {name: [low, high] for name, low, high in self.param_ranges}} if self.enabled else {}
+
+
+@dataclass(frozen=True)
+class TwoWheelRandomization(MachineRandomization):
+    """:class:`MachineRandomization` of the two-wheeled machine: each named
+    :class:`~segway_gym.sim.two_wheel.TwoWheelParams` field uniform in its range."""
+
+    fields: ClassVar[tuple[str, ...]] = TWO_WHEEL_FIELDS
+    machine_class: ClassVar[str] = "TwoWheelParams"
 
 
 @dataclass(frozen=True)
@@ -185,8 +201,9 @@ class PushModel:
 
     Pushes arrive as a Poisson process of rate ``push_rate`` while none is
     acting, so the number of idle steps before the next one is geometric; each
-    has a magnitude uniform in ``push_force``, a random direction (±x) and lasts
-    ``push_duration`` (rounded to whole steps, at least one).
+    has a magnitude uniform in ``push_force``, a random direction (±x on a track,
+    any horizontal one on a floor) and lasts ``push_duration`` (rounded to whole
+    steps, at least one).
     """
 
     push_rate: float = 0.0
@@ -221,12 +238,27 @@ class PushModel:
         The idle steps are geometric with success probability p = 1 - exp(-rate·dt), by inversion:
         1 + floor(log(1 - u) / log(1 - p)), where log(1 - p) = -rate·dt.
         """
+        start, end, magnitude = self._timed(now, uniforms, dt)
+        return start, end, magnitude * np.where(uniforms[:, 2] < 0.5, -1.0, 1.0)
+
+    def floor_schedule(self, rng: np.random.Generator, now, dt: float):
+        """The next push of each env on a floor, in any horizontal direction: ``(start, end, force_x, force_y)``
+        (N, in the floor's axes), from the same three draws per push as :meth:`schedule`."""
+        return self.floor_from_uniforms(now, rng.random((len(now), self.draws)), dt)
+
+    def floor_from_uniforms(self, now, uniforms: np.ndarray, dt: float):
+        """:meth:`floor_schedule` from (count, 3) uniforms: the timing and magnitude of :meth:`from_uniforms`,
+        the direction uniform in [0, 2π) from the third."""
+        start, end, magnitude = self._timed(now, uniforms, dt)
+        direction = 2.0 * np.pi * uniforms[:, 2]
+        return start, end, magnitude * np.cos(direction), magnitude * np.sin(direction)
+
+    def _timed(self, now, uniforms: np.ndarray, dt: float):
+        """``(start, end, magnitude)`` of each push from its first two uniforms."""
         idle = 1 + np.floor(np.log1p(-uniforms[:, 0]) / (-self.push_rate * dt)).astype(np.int64)
         start = now + idle - 1
         low, high = self.push_force
-        magnitude = low + (high - low) * uniforms[:, 1]
-        direction = np.where(uniforms[:, 2] < 0.5, -1.0, 1.0)
-        return start, start + self.duration_steps(dt), magnitude * direction
+        return start, start + self.duration_steps(dt), low + (high - low) * uniforms[:, 1]
 
     def env_kwargs(self) -> dict:
         return {"push_rate": self.push_rate, "push_force": list(self.push_force), "push_duration": self.push_duration}

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from segway_gym.sim import physics
-from segway_gym.sim.params import MachineParams, SegwayParams
+from segway_gym.sim.params import MachineParams, ParamsTuple, SegwayParams
 
 STATE_NAMES = ("x", "y", "heading", "pitch", "speed", "yaw_rate", "pitch_rate")
 """The state's components, in order (m, m, rad, rad, m/s, rad/s, rad/s)."""
@@ -97,14 +97,24 @@ class TwoWheelParams(MachineParams):
     def planar(self) -> SegwayParams:
         """The planar machine that this one is when it does not turn: one wheel of both wheels' mass and axle
         inertia, a body of length 2h with the pitch inertia, one motor of both motors' limit."""
-        return SegwayParams(wheel_mass=2.0 * self.wheel_mass, wheel_radius=self.wheel_radius,
-                            wheel_inertia=2.0 * self.wheel_inertia, body_mass=self.body_mass,
-                            body_length=2.0 * self.body_height, body_inertia=self.body_pitch_inertia,
-                            gravity=self.gravity, max_torque=2.0 * self.max_torque)
+        return SegwayParams(*planar_fields(self))
+
+
+def planar_fields(params) -> ParamsTuple:
+    """The fields of :meth:`TwoWheelParams.planar` from anything with TwoWheelParams' field names: floats, or
+    arrays of machines (one per env of a batch), unvalidated."""
+    p = params
+    return ParamsTuple(wheel_mass=2.0 * p.wheel_mass, wheel_radius=p.wheel_radius, wheel_inertia=2.0 * p.wheel_inertia,
+                       body_mass=p.body_mass, body_length=2.0 * p.body_height, body_inertia=p.body_pitch_inertia,
+                       gravity=p.gravity, max_torque=2.0 * p.max_torque)
 
 
 TWO_WHEEL_FIELDS = tuple(field.name for field in dataclasses.fields(TwoWheelParams))
 """The field names of :class:`TwoWheelParams`, in order."""
+
+TwoWheelParamsTuple = NamedTuple("TwoWheelParamsTuple", [(name, float) for name in TWO_WHEEL_FIELDS])
+TwoWheelParamsTuple.__doc__ = """The fields of :class:`TwoWheelParams` as a plain named tuple; with arrays as its items,
+one machine per env of a batch (what :func:`model` takes for machines drawn from ranges)."""
 
 
 class TwoWheelModel(NamedTuple):
@@ -116,14 +126,16 @@ class TwoWheelModel(NamedTuple):
     half_track_over_radius: float  # d/(2R): yaw torque per unit of torque difference
 
 
-def model(params: TwoWheelParams) -> TwoWheelModel:
+def model(params) -> TwoWheelModel:
+    """The :class:`TwoWheelModel` of ``params``: a TwoWheelParams, or a :data:`TwoWheelParamsTuple` of arrays
+    (one machine per env)."""
     p = params
     half_track = 0.5 * p.track_width
     yaw_upright = (2.0 * p.wheel_mass * half_track * half_track + 2.0 * p.wheel_diameter_inertia
                    + 2.0 * p.wheel_inertia * half_track * half_track / (p.wheel_radius * p.wheel_radius)
                    + p.body_yaw_inertia)
     yaw_tilt = p.body_mass * p.body_height * p.body_height + p.body_roll_inertia - p.body_yaw_inertia
-    return TwoWheelModel(physics.model(p.planar()), yaw_upright, yaw_tilt, half_track / p.wheel_radius)
+    return TwoWheelModel(physics.model(planar_fields(p)), yaw_upright, yaw_tilt, half_track / p.wheel_radius)
 
 
 def equations_of_motion(sin_pitch, cos_pitch, speed, yaw_rate, pitch_rate, left_torque, right_torque,
@@ -174,23 +186,31 @@ def state_derivative(state, left_torque, right_torque, machine: TwoWheelModel, s
 
 def rk4_step(state, left_torque, right_torque, dt, machine: TwoWheelModel, sin=math.sin, cos=math.cos,
              push_x=0.0, push_y=0.0):
-    """One classic fourth-order Runge–Kutta step of ``dt`` with the torques and push held.
+    """One classic fourth-order Runge–Kutta step of ``dt`` with the torques and push held."""
+    return rk4_stages(state, left_torque, left_torque, left_torque, right_torque, right_torque, right_torque, dt,
+                      machine, sin, cos, push_x, push_y)
+
+
+def rk4_stages(state, left_start, left_mid, left_end, right_start, right_mid, right_end, dt, machine: TwoWheelModel,
+               sin=math.sin, cos=math.cos, push_x=0.0, push_y=0.0):
+    """The four stages of :func:`rk4_step`, with each wheel's torque at the start, the middle and the end of the
+    step (held, or a lagging motor's, :func:`~segway_gym.sim.physics.lag_profile`); the push is held.
 
     The stages are written out over the seven components (a generator over them cost a third of the single
     env's step); the planar model's :func:`~segway_gym.sim.physics.rk4_stages` is the same scheme for its four.
     """
     x, y, heading, pitch, speed, yaw_rate, pitch_rate = state
     half = 0.5 * dt
-    a = state_derivative(state, left_torque, right_torque, machine, sin, cos, push_x, push_y)
+    a = state_derivative(state, left_start, right_start, machine, sin, cos, push_x, push_y)
     b = state_derivative((x + half * a[0], y + half * a[1], heading + half * a[2], pitch + half * a[3],
                           speed + half * a[4], yaw_rate + half * a[5], pitch_rate + half * a[6]),
-                         left_torque, right_torque, machine, sin, cos, push_x, push_y)
+                         left_mid, right_mid, machine, sin, cos, push_x, push_y)
     c = state_derivative((x + half * b[0], y + half * b[1], heading + half * b[2], pitch + half * b[3],
                           speed + half * b[4], yaw_rate + half * b[5], pitch_rate + half * b[6]),
-                         left_torque, right_torque, machine, sin, cos, push_x, push_y)
+                         left_mid, right_mid, machine, sin, cos, push_x, push_y)
     d = state_derivative((x + dt * c[0], y + dt * c[1], heading + dt * c[2], pitch + dt * c[3],
                           speed + dt * c[4], yaw_rate + dt * c[5], pitch_rate + dt * c[6]),
-                         left_torque, right_torque, machine, sin, cos, push_x, push_y)
+                         left_end, right_end, machine, sin, cos, push_x, push_y)
     sixth = dt / 6.0
     return (x + sixth * (a[0] + 2.0 * (b[0] + c[0]) + d[0]), y + sixth * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
             heading + sixth * (a[2] + 2.0 * (b[2] + c[2]) + d[2]), pitch + sixth * (a[3] + 2.0 * (b[3] + c[3]) + d[3]),
@@ -201,11 +221,28 @@ def rk4_step(state, left_torque, right_torque, dt, machine: TwoWheelModel, sin=m
 
 def integrate(state, left_torque, right_torque, dt, substeps, machine: TwoWheelModel, sin=math.sin, cos=math.cos,
               push_x=0.0, push_y=0.0):
-    """``substeps`` RK4 steps of dt/substeps each."""
+    """``substeps`` RK4 steps of dt/substeps each, torques and push held."""
     h = dt / substeps
     for _ in range(substeps):
         state = rk4_step(state, left_torque, right_torque, h, machine, sin, cos, push_x, push_y)
     return state
+
+
+def integrate_lagged(state, left_torque, right_torque, left_command, right_command, time_constant, dt, substeps,
+                     machine: TwoWheelModel, sin=math.sin, cos=math.cos, push_x=0.0, push_y=0.0):
+    """Advance ``dt`` with motors that lag their held commands: ``(state after dt, left torque, right torque)``.
+
+    Each applied torque (N·m) relaxes towards its command with ``time_constant`` (s, > 0) exactly, as the planar
+    model's motor does (:func:`~segway_gym.sim.physics.integrate_lagged`), and each RK4 stage sees its value at
+    that stage's time.
+    """
+    h = dt / substeps
+    for _ in range(substeps):
+        left = physics.lag_profile(left_torque, left_command, time_constant, h)
+        right = physics.lag_profile(right_torque, right_command, time_constant, h)
+        state = rk4_stages(state, *left, *right, h, machine, sin, cos, push_x, push_y)
+        left_torque, right_torque = left[2], right[2]
+    return state, left_torque, right_torque
 
 
 def wheel_rates(state, machine: TwoWheelModel):
