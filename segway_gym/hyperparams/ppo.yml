@@ -98,6 +98,10 @@ SegwayTurn-v0: &two_wheel
 SegwayPath-v0:
   <<: *two_wheel
 
+# The path's configuration on the robust machine, untuned: the disturbances are the task's.
+SegwayPathRobust-v0:
+  <<: *two_wheel
+
 train.py:
   # Training starts twice as wide in tilt and tilt rate as the task's (±0.2 rad, ±0.2 rad/s): the
   # evaluation's hardest starts, a lean of nearly 0.1 rad away from a target 2 m behind, are then
@@ -114,6 +118,7 @@ train.py:
   SegwayTurn-v0: &two_wheel_training
     train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0}
   SegwayPath-v0: *two_wheel_training
+  SegwayPathRobust-v0: *two_wheel_training
 
 # tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a
 # hyperparameter, a key inside a mapping (policy_kwargs.log_std_init), or an argument of an
@@ -144,3 +149,4 @@ search:
     gae_lambda: {low: 0.9, high: 0.99}
     policy_kwargs.log_std_init: {low: -1.5, high: 0.0}
   SegwayPath-v0: *ppo_two_wheel_search
+  SegwayPathRobust-v0: *ppo_two_wheel_search
