@@ -627,3 +627,21 @@ def test_bad_robust_arguments_are_refused_naming_them(kwargs, name):
         TwoWheelEnv(goal="path", **kwargs)
     with pytest.raises(ValueError, match=name):
         TwoWheelVectorEnv(2, goal="path", **kwargs)
+
+
+def test_a_push_is_drawn_as_an_arrow_over_the_body():
+    from segway_gym.envs.rendering import PUSH
+
+    env = gym.make("SegwayPathRobust-v0", render_mode="rgb_array", push_rate=5.0)
+    env.reset(seed=0)
+    pushed = unpushed = None
+    for _ in range(300):
+        *_, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
+        frame = env.render()
+        if info["push_force_x"] or info["push_force_y"]:
+            pushed = frame
+        else:
+            unpushed = frame
+        if terminated or (pushed is not None and unpushed is not None):
+            break
+    assert (pushed == PUSH).all(axis=-1).sum() > 50 and not (unpushed == PUSH).all(axis=-1).any()

@@ -53,6 +53,17 @@ def tile(frame, shown: int) -> np.ndarray:
     return np.concatenate(grid, axis=0)
 
 
+def push_arrow(pygame, surf, head, direction, magnitude: float) -> None:
+    """A push on the body at C: an arrow ending at ``head`` (px) that points along the screen's unit
+    ``direction``, its length growing with the force's ``magnitude`` (N)."""
+    length = 25 + min(75.0, magnitude / 3.0)
+    dx, dy = direction
+    tail = (head[0] - dx * length, head[1] - dy * length)
+    pygame.draw.line(surf, PUSH, tail, head, 4)
+    back = (head[0] - 12 * dx, head[1] - 12 * dy)
+    pygame.draw.polygon(surf, PUSH, [head, (back[0] + 7 * dy, back[1] - 7 * dx), (back[0] - 7 * dy, back[1] + 7 * dx)])
+
+
 class SegwayRenderer:
     """Draws states onto an off-screen surface; shows it in a window in human mode."""
 
@@ -136,13 +147,7 @@ class SegwayRenderer:
                                  axle[1] + 0.5 * p.body_length * direction[1])
         gfxdraw.filled_circle(surf, *centre, 5, CENTRE)
         if push_force:
-            # A push on the body at C: an arrow pointing the way it pushes, its length growing with |F|.
-            length = 25 + min(75.0, abs(push_force) / 3.0)
-            sign = 1 if push_force > 0 else -1
-            tail = (centre[0] - sign * int(length), centre[1])
-            pygame.draw.line(surf, PUSH, tail, centre, 4)
-            pygame.draw.polygon(surf, PUSH, [centre, (centre[0] - sign * 12, centre[1] - 7),
-                                             (centre[0] - sign * 12, centre[1] + 7)])
+            push_arrow(pygame, surf, centre, (1.0 if push_force > 0 else -1.0, 0.0), abs(push_force))
 
         # Wheel, with a spoke at psi = x / R so that rolling is visible (clockwise for +x).
         wx, wy = self._to_screen(*axle)

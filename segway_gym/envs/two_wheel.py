@@ -399,10 +399,10 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             from segway_gym.envs.two_wheel_rendering import TwoWheelRenderer
 
-            self._renderer = TwoWheelRenderer(self._params, self.metadata["render_fps"], caption=self._env_id())
+            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], caption=self._env_id())
         self._renderer.draw(self._state, self._torques, self._elapsed_steps * self.task.dt, trail=self._trail,
                             path=self._path,
-                            commands=self._references if self._riding else None)
+                            commands=self._references if self._riding else None, push=self._force)
         if self.render_mode == "human":
             self._renderer.show()
             return None

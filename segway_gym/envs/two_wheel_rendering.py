@@ -23,6 +23,7 @@ from segway_gym.envs.rendering import (
     WHEEL,
     SegwayRenderer,
     import_pygame,
+    push_arrow,
 )
 from segway_gym.sim.two_wheel import TwoWheelParams
 
@@ -48,9 +49,10 @@ class TwoWheelRenderer(SegwayRenderer):
         self.side_scale = min(side_width / 2.5, 0.6 * height / (2 * params.wheel_radius + 2 * params.body_height))
 
     def draw(self, state, torques, time_s: float | None = None, trail=(), path: np.ndarray | None = None,
-             commands=None):
+             commands=None, push=(0.0, 0.0)):
         """One frame of ``state`` (the 7-state) under the wheel ``torques`` (N·m): the ``trail`` of floor
-        positions, the ``path`` (points, ≥ 2 columns x, y) if any, the riding ``commands`` (v, ψ̇) if any."""
+        positions, the ``path`` (points, ≥ 2 columns x, y) if any, the riding ``commands`` (v, ψ̇) if any, the
+        ``push`` on the body (N, floor axes) as an arrow over it."""
         pygame, gfxdraw = import_pygame()
         if self.surface is None:
             pygame.font.init()
@@ -102,6 +104,9 @@ class TwoWheelRenderer(SegwayRenderer):
         lean = p.body_height * math.sin(pitch)
         body = floor(x + lean * forward[0], y + lean * forward[1])
         gfxdraw.filled_circle(surf, int(body[0]), int(body[1]), max(3, int(0.12 * scale)), BODY)
+        force = math.hypot(float(push[0]), float(push[1]))
+        if force > 0:  # the screen's y grows downwards
+            push_arrow(pygame, surf, body, (float(push[0]) / force, -float(push[1]) / force), force)
         nose = floor(x + 0.5 * forward[0], y + 0.5 * forward[1])
         pygame.draw.line(surf, CENTRE, floor(x, y), nose, 2)
         surf.set_clip(None)

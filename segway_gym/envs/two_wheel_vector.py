@@ -286,7 +286,8 @@ class TwoWheelVectorEnv(VectorEnv):
         def frame(i: int) -> np.ndarray:
             self._renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt,
                                 trail=self._trails[i], path=None if self._path is None else self._path[i],
-                                commands=self._references[:, i] if self._riding else None)
+                                commands=self._references[:, i] if self._riding else None,
+                                push=self._force[:, i])
             return self._renderer.to_array()
 
         return tile(frame, shown)
