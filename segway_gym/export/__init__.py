@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from segway_gym.export.history import FrameStacked, with_history
+from segway_gym.export.history import FrameStacked, Recurrent, with_memory
 from segway_gym.export.policy import ExportedPolicy, ExportError
 
 SUFFIXES = (".npz", ".onnx", ".c")
@@ -40,17 +40,18 @@ def write(policy: ExportedPolicy, path: str | Path, c_name: str | None = None) -
 
 def load_policy(path: str | Path):
     """A batch policy from an exported ``.npz`` (numpy) or ``.onnx`` (onnxruntime) file; ExportError otherwise.
-    A policy of stacked observations comes in its :class:`~segway_gym.export.history.FrameStacked` shell."""
+    A policy of stacked observations comes in its :class:`~segway_gym.export.history.FrameStacked` shell, a
+    recurrent one in its :class:`~segway_gym.export.history.Recurrent` shell (the state kept per episode)."""
     path = Path(path)
     if not path.is_file():
         raise ExportError(f"{path}: no such policy file")
     if path.suffix == ".npz":
-        return with_history(ExportedPolicy.load(path))
+        return with_memory(ExportedPolicy.load(path))
     if path.suffix == ".onnx":
         from segway_gym.export.onnx_file import OnnxPolicy
 
-        return with_history(OnnxPolicy(path))
+        return with_memory(OnnxPolicy(path))
     raise ExportError(f"{path}: exported policies load from {' or '.join(LOADABLE)} files")
 
 
-__all__ = ["ExportedPolicy", "ExportError", "FrameStacked", "write", "load_policy", "SUFFIXES", "LOADABLE"]
+__all__ = ["ExportedPolicy", "ExportError", "FrameStacked", "Recurrent", "write", "load_policy", "SUFFIXES", "LOADABLE"]

@@ -4,7 +4,12 @@
 
     void segway_policy(const float *obs, float *action);
 
-``name=`` (``export.py --c-name``) names the function something else, and the
+A recurrent policy (``ppo_lstm``) keeps its state in the caller's memory instead::
+
+    void segway_policy_reset(float *state);   /* SEGWAY_POLICY_STATE_SIZE floats: an episode's start */
+    void segway_policy_step(const float *obs, float *state, float *action);
+
+``name=`` (``export.py --c-name``) names the functions something else, and the
 header's macros after it (``SEGWAY_POLICY_OBS_SIZE`` by default), so that two
 policies link into one firmware. Every other symbol is ``static``, and the
 header's guard is a valid identifier whatever the file is called.
@@ -70,7 +75,9 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
     guard = guard_of(header)
     arrays, meta = policy.arrays, policy.metadata
     n_obs, n_act = policy.observation_size, policy.action_size
-    width = max([n_obs] + [weights[0].shape[0] for op, weights in policy.layers if op["op"] == "linear"])
+    width = max([n_obs] + [weights[0].shape[0] for op, weights in policy.layers if op["op"] == "linear"]
+                + [weights[1].shape[1] for op, weights in policy.layers if op["op"] == "lstm"])
+    n_state = policy.state_size
     summary = {key: meta.get(key) for key in ("algo", "env_id", "env_kwargs", "source") if key in meta}
 
     definitions = [
@@ -79,7 +86,8 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
         f"static const float action_low[{n_act}] = {_floats(arrays['action_low'])};",
         f"static const float action_high[{n_act}] = {_floats(arrays['action_high'])};",
     ]
-    body = [f"    float a[{width}], b[{width}];", "    float *x = a, *y = b, *t;", "    int i, j;", ""]
+    body = [f"    float a[{width}], b[{width}];", "    float *x = a, *y = b, *t;",
+            "    int i, j" + (", k;" if n_state else ";"), ""]
     body.append(f"    for (i = 0; i < {n_obs}; ++i) {{")
     body.append("        x[i] = (obs[i] - obs_offset[i]) / obs_scale[i];")
     if meta.get("obs_clip") is not None:
@@ -88,8 +96,37 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
         body.append(f"        if (x[i] < -{clip}) x[i] = -{clip};")
     body.append("    }")
     current = n_obs
-    for index, (op, weights) in enumerate(policy.layers):
+    for index, ((op, weights), slices) in enumerate(zip(policy.layers, policy.state_slices, strict=True)):
         name = op["op"]
+        if name == "lstm":
+            weight_ih, weight_hh, bias = weights
+            hidden = weight_hh.shape[1]
+            definitions += [f"static const float layer{index}_weight_ih[{weight_ih.size}] = {_floats(weight_ih)};",
+                            f"static const float layer{index}_weight_hh[{weight_hh.size}] = {_floats(weight_hh)};",
+                            f"static const float layer{index}_bias[{bias.size}] = {_floats(bias)};"]
+            h, c = slices[0].start, slices[1].start
+            body += [f"    /* layer {index}: lstm {current} -> {hidden}; state[{h}..] its hidden, state[{c}..] its "
+                     f"cell values; torch's gates: input, forget, cell, output */",
+                     f"    for (i = 0; i < {hidden}; ++i) {{",
+                     "        float g[4], cell;",
+                     "        for (k = 0; k < 4; ++k) {",
+                     f"            float s = layer{index}_bias[k * {hidden} + i];",
+                     f"            for (j = 0; j < {current}; ++j) s += layer{index}_weight_ih[(k * {hidden} + i) * "
+                     f"{current} + j] * x[j];",
+                     f"            for (j = 0; j < {hidden}; ++j) s += layer{index}_weight_hh[(k * {hidden} + i) * "
+                     f"{hidden} + j] * state[{h} + j];",
+                     "            g[k] = s;",
+                     "        }",
+                     "        /* sigmoid(s) = (1 + tanh(s / 2)) / 2 */",
+                     f"        cell = (0.5f + 0.5f * tanhf(0.5f * g[1])) * state[{c} + i]"
+                     " + (0.5f + 0.5f * tanhf(0.5f * g[0])) * tanhf(g[2]);",
+                     f"        state[{c} + i] = cell;",
+                     "        y[i] = (0.5f + 0.5f * tanhf(0.5f * g[3])) * tanhf(cell);",
+                     "    }",
+                     f"    for (i = 0; i < {hidden}; ++i) state[{h} + i] = y[i];",
+                     "    t = x; x = y; y = t;"]
+            current = hidden
+            continue
         if name == "linear":
             weight, bias = weights
             out = weight.shape[0]
@@ -139,6 +176,32 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
         actions = "the left and the right wheel's normalised torque (tau = a * max_torque)"
     else:
         columns, actions = "x, phi, x_dot, phi_dot, ...", "the normalised torque command a (u = a * max_torque)"
+    if n_state:
+        declarations = f"""#define {macro}_STATE_SIZE {n_state}
+
+/* A recurrent policy: its state ({macro}_STATE_SIZE floats, the LSTM's hidden and cell values) lives in the
+   caller's memory. {function}_reset sets it for an episode's start (zeros); {function}_step reads obs and
+   the state, writes the action and updates the state in place.
+   obs: the raw observation [{columns}] ({macro}_OBS_SIZE floats);
+   action: {actions}. No allocation. */
+void {function}_reset(float *state);
+void {function}_step(const float *obs, float *state, float *action);"""
+        functions = f"""void {function}_reset(float *state)
+{{
+    int i;
+    for (i = 0; i < {n_state}; ++i) state[i] = 0.0f;
+}}
+
+void {function}_step(const float *obs, float *state, float *action)
+{{
+"""
+    else:
+        declarations = f"""/* obs: the raw observation [{columns}] ({macro}_OBS_SIZE floats){stacked};
+   action: {actions}. No allocation, no state. */
+void {function}(const float *obs, float *action);"""
+        functions = f"""void {function}(const float *obs, float *action)
+{{
+"""
     header.write_text(f"""/* Generated by segway-gym's export.py: {note} */
 #ifndef {guard}
 #define {guard}
@@ -147,9 +210,7 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
 #define {macro}_ACTION_SIZE {n_act}
 #define {macro}_FRAME_STACK {n_stack}
 
-/* obs: the raw observation [{columns}] ({macro}_OBS_SIZE floats){stacked};
-   action: {actions}. No allocation, no state. */
-void {function}(const float *obs, float *action);
+{declarations}
 
 #endif
 """)
@@ -159,7 +220,5 @@ void {function}(const float *obs, float *action);
 
 """ + "\n".join(definitions) + f"""
 
-void {function}(const float *obs, float *action)
-{{
-""" + "\n".join(body) + "\n}\n")
+{functions}""" + "\n".join(body) + "\n}\n")
     return path, header

@@ -1,4 +1,5 @@
-"""Policies with a history of their readings: the last ``frame_stack`` observations side by side.
+"""Policies with memory: a history of their readings (the last ``frame_stack`` observations side by side), or the
+state of a recurrent policy (an LSTM's, ``ppo_lstm``).
 
 A policy trained with ``frame_stack: N`` (RL Zoo's key; SB3's ``VecFrameStack``
 over the training env) maps the last N observations, oldest first, to its action,
@@ -9,6 +10,12 @@ for it, so that it acts on the env's own observations, one step at a time. Like
 the planar envs' stateful baselines (``lqr_delay``, ``lqg``), the shell is reset
 with ``reset(num_envs)`` at the start of every batch of episodes (the evaluation
 does this); an episode that restarts alone needs ``reset_env(i)``.
+
+A recurrent policy exports as a pure function with explicit state,
+``step(obs, state) -> (action, state)`` (``.npz``, ``.onnx``; the ``.c`` file's
+``segway_policy_reset`` and ``segway_policy_step``), its state zeros at an
+episode's start as RecurrentPPO's; :class:`Recurrent` is the shell that keeps
+each env's state between the steps, reset alike.
 
 >>> import numpy as np
 >>> history = StackedObservations(3, 2)
@@ -82,3 +89,41 @@ def with_history(policy):
     observations; otherwise ``policy`` itself."""
     n_stack = int((getattr(policy, "metadata", None) or {}).get("frame_stack", 1) or 1)
     return FrameStacked(policy, n_stack) if n_stack > 1 else policy
+
+
+class Recurrent:
+    """A policy with state (``step(obs, state) -> (actions, state)``, ``initial_state(n)``, ``state_size``: an
+    exported recurrent policy) acting on the env's observations one step at a time: it keeps each env's state,
+    from the zeros of an episode's start."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.observation_size = policy.observation_size
+        self.action_size = getattr(policy, "action_size", None)
+        self.metadata = getattr(policy, "metadata", {})
+        self.state: np.ndarray | None = None
+
+    def reset(self, num_envs: int) -> None:
+        self.state = self.policy.initial_state(num_envs)
+
+    def reset_env(self, index: int) -> None:
+        """Start env ``index``'s state afresh (its episode restarted)."""
+        if self.state is not None:
+            self.state[index] = 0.0
+
+    def __call__(self, observation) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        if self.state is None or len(self.state) != len(obs):  # a batch of another size: new episodes
+            self.reset(len(obs))
+        actions, self.state = self.policy.step(obs, self.state)
+        return actions[0] if single else actions
+
+
+def with_memory(policy):
+    """``policy`` in the shell its memory needs: :class:`FrameStacked` when its metadata says it was trained on
+    ``frame_stack`` > 1 observations, :class:`Recurrent` when it has a state; otherwise ``policy`` itself."""
+    if getattr(policy, "state_size", 0):
+        return Recurrent(policy)
+    return with_history(policy)

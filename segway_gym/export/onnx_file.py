@@ -2,7 +2,9 @@
 
 The graph takes ``obs`` (float32, shape (n, obs)) and gives ``action`` (float32,
 (n, act)), through the same steps as the numpy forward pass: the observation
-normalisation, the layers, SB3's post-processing. The policy's metadata (its task
+normalisation, the layers, SB3's post-processing. A recurrent policy's graph also
+takes ``state_in`` (n, state) and gives ``state_out``: the state goes in and out,
+so the graph stays a pure function. The policy's metadata (its task
 and origin) travels in the model's ``metadata_props`` under ``segway_gym``.
 Needs the ``export`` extra (onnx, onnxruntime).
 """
@@ -43,9 +45,13 @@ def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
     if meta.get("obs_clip") is not None:
         clip = float(meta["obs_clip"])
         x = node("Clip", [x, constant("obs_clip_min", -clip), constant("obs_clip_max", clip)])
-    for index, (op, weights) in enumerate(policy.layers):
+    states = []
+    for index, ((op, weights), slices) in enumerate(zip(policy.layers, policy.state_slices, strict=True)):
         name = op["op"]
-        if name == "linear":
+        if name == "lstm":
+            x, hidden, cell = _lstm(node, constant, x, weights, slices, index)
+            states += [hidden, cell]
+        elif name == "linear":
             weight, bias = weights
             inputs = [x, constant(f"layer{index}_weight_t", weight.T)]
             x = node("MatMul", inputs)
@@ -72,17 +78,41 @@ def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
         x = node("Mul", [x, constant("action_half_range", 0.5 * (high - low))])
         x = node("Add", [x, constant("action_middle", 0.5 * (high + low))])
     nodes.append(helper.make_node("Identity", [x], ["action"]))
-    graph = helper.make_graph(
-        nodes, "segway_policy",
-        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", policy.observation_size])],
-        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", policy.action_size])],
-        initializers)
+    inputs = [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", policy.observation_size])]
+    outputs = [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", policy.action_size])]
+    if states:
+        nodes.append(helper.make_node("Concat", states, ["state_out"], axis=1))
+        inputs.append(helper.make_tensor_value_info("state_in", TensorProto.FLOAT, ["batch", policy.state_size]))
+        outputs.append(helper.make_tensor_value_info("state_out", TensorProto.FLOAT, ["batch", policy.state_size]))
+    graph = helper.make_graph(nodes, "segway_policy", inputs, outputs, initializers)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="segway-gym")
     model.ir_version = 8  # what every onnxruntime since 1.10 reads
     helper.set_model_props(model, {METADATA_KEY: json.dumps(meta, sort_keys=True)})
     onnx.checker.check_model(model, full_check=True)
     path.write_bytes(model.SerializeToString())
     return path
+
+
+def _lstm(node, constant, x, weights, slices, index):
+    """One LSTM layer in ONNX operators: its hidden and cell state sliced out of ``state_in``, torch's gates
+    (input, forget, cell, output); returns (output, new hidden, new cell)."""
+    weight_ih, weight_hh, bias = weights
+    size = weight_hh.shape[1]
+
+    def columns(tensor, start, stop, name):
+        return node("Slice", [tensor, constant(f"{name}_start", [start], np.int64),
+                              constant(f"{name}_stop", [stop], np.int64), constant(f"{name}_axis", [1], np.int64)])
+
+    hidden = columns("state_in", slices[0].start, slices[0].stop, f"layer{index}_hidden")
+    cell = columns("state_in", slices[1].start, slices[1].stop, f"layer{index}_cell")
+    gates = node("Add", [node("MatMul", [x, constant(f"layer{index}_weight_ih_t", weight_ih.T)]),
+                         node("MatMul", [hidden, constant(f"layer{index}_weight_hh_t", weight_hh.T)])])
+    gates = node("Add", [gates, constant(f"layer{index}_bias", bias)])
+    gate = [columns(gates, k * size, (k + 1) * size, f"layer{index}_gate{k}") for k in range(4)]
+    cell = node("Add", [node("Mul", [node("Sigmoid", [gate[1]]), cell]),
+                        node("Mul", [node("Sigmoid", [gate[0]]), node("Tanh", [gate[2]])])])
+    hidden = node("Mul", [node("Sigmoid", [gate[3]]), node("Tanh", [cell])])
+    return hidden, hidden, cell
 
 
 class OnnxPolicy:
@@ -106,11 +136,15 @@ class OnnxPolicy:
         except Exception as error:  # onnxruntime raises its own kinds for a damaged file
             raise ExportError(f"{path}: not a readable ONNX model ({type(error).__name__})") from None
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
-        if len(inputs) != 1 or len(outputs) < 1 or len(inputs[0].shape) != 2 or not isinstance(
-                inputs[0].shape[1], int):
-            raise ExportError(f"{path}: a policy takes one (n, obs) input and gives (n, act) actions")
+        if len(inputs) not in (1, 2) or len(outputs) < len(inputs) or any(
+                len(entry.shape) != 2 or not isinstance(entry.shape[1], int) for entry in inputs):
+            raise ExportError(f"{path}: a policy takes one (n, obs) input (and a recurrent one its (n, state)) and "
+                              f"gives (n, act) actions (and the next state)")
         self.input_name, self.output_name = inputs[0].name, outputs[0].name
         self.observation_size = int(inputs[0].shape[1])
+        self.state_size = int(inputs[1].shape[1]) if len(inputs) == 2 else 0
+        if self.state_size:
+            self.state_names = inputs[1].name, outputs[1].name
         width = outputs[0].shape[-1] if len(outputs[0].shape) == 2 else None
         self.action_size = int(width) if isinstance(width, int) else 1  # exports give (n, act); old ones 1 motor
         props = self.session.get_modelmeta().custom_metadata_map
@@ -120,5 +154,20 @@ class OnnxPolicy:
             raise ExportError(f"{path}: its {METADATA_KEY} metadata is not JSON") from None
 
     def __call__(self, observation) -> np.ndarray:
+        if self.state_size:
+            raise ExportError("a recurrent policy acts on its state too: call step(observation, state), or load "
+                              "it with segway_gym.export.load_policy, which keeps the state per episode")
         obs = np.asarray(observation, dtype=np.float32)[:, :self.observation_size]
         return self.session.run([self.output_name], {self.input_name: np.ascontiguousarray(obs)})[0]
+
+    def initial_state(self, num_envs: int) -> np.ndarray:
+        """A recurrent policy's state at ``num_envs`` episodes' start: zeros (n, state_size)."""
+        return np.zeros((num_envs, self.state_size), dtype=np.float32)
+
+    def step(self, observation, state) -> tuple[np.ndarray, np.ndarray]:
+        """``(actions, next state)`` of a recurrent policy for observations (n, >= obs) and their state (n, state)."""
+        obs = np.ascontiguousarray(np.asarray(observation, dtype=np.float32)[:, :self.observation_size])
+        state_in, state_out = self.state_names
+        actions, state = self.session.run([self.output_name, state_out],
+                                          {self.input_name: obs, state_in: np.ascontiguousarray(state, np.float32)})
+        return actions, state

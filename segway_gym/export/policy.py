@@ -7,7 +7,8 @@ nothing of Python's pickle or torch left in it::
 
 - ``offset``, ``scale``, ``clip``: VecNormalize's running mean, sqrt(var + eps)
   and clip_obs, or a fixed scale (``ScaledObservation``), or 0 and 1;
-- ``net``: :data:`OPS` in order (``linear`` layers and elementwise activations);
+- ``net``: :data:`OPS` in order (``linear`` layers, elementwise activations, and
+  for a recurrent policy ``lstm`` layers, each with a state of its own);
 - ``post``: SB3's own post-processing of ``predict``: for squashed policies (SAC)
   a tanh, then for SAC and TD3 the rescale from [-1, 1] to the action space,
   for PPO and A2C a clip to it.
@@ -39,8 +40,9 @@ from segway_gym.errors import ExportError
 
 FORMAT = "segway-gym-policy"
 VERSION = 1
-OPS = ("linear", "tanh", "relu", "leaky_relu", "hardtanh", "softsign")
-"""What a network may be made of: each op runs in numpy here, in ONNX, and in the C export with only tanh."""
+OPS = ("linear", "tanh", "relu", "leaky_relu", "hardtanh", "softsign", "lstm")
+"""What a network may be made of: each op runs in numpy here, in ONNX, and in the C export with only tanh (an
+LSTM's sigmoid gates as (1 + tanh(x/2))/2)."""
 POSTPROCESS = ("clip", "rescale", "tanh_rescale")
 """SB3's action post-processing: PPO/A2C clip to the action space, TD3 rescales its tanh output, SAC squashes
 its mean with tanh and rescales."""
@@ -93,13 +95,26 @@ class ExportedPolicy:
         self.layers = [(op, self._weights(op)) for op in metadata["layers"]]
         self.observation_size = int(self.arrays["obs_offset"].shape[0])
         self.action_size = int(self.arrays["action_low"].shape[0])
+        # A recurrent policy's state: each LSTM layer's hidden and cell values, in layer order.
+        self.state_slices, start = [], 0
+        for op, weights in self.layers:
+            if op["op"] == "lstm":
+                hidden = weights[1].shape[1]
+                self.state_slices.append((slice(start, start + hidden), slice(start + hidden, start + 2 * hidden)))
+                start += 2 * hidden
+            else:
+                self.state_slices.append(None)
+        self.state_size = start
+        """Floats of state per env: 0 for a memoryless policy, 2 × hidden per LSTM layer for a recurrent one."""
 
     # Building -----------------------------------------------------------------------------------------
     @classmethod
     def from_layers(cls, layers, offset, scale, low, high, clip: float | None = None,
                     postprocess: str = "clip", **metadata) -> ExportedPolicy:
         """A policy from ``layers``: ``("linear", weight (out, in), bias or None)``, ``("tanh",)``,
-        ``("leaky_relu", slope)``, ``("hardtanh", min, max)``, ``("relu",)``, ``("softsign",)``."""
+        ``("leaky_relu", slope)``, ``("hardtanh", min, max)``, ``("relu",)``, ``("softsign",)``, and
+        ``("lstm", weight_ih (4h, in), weight_hh (4h, h), bias (4h,))`` (torch's gate order: input, forget,
+        cell, output; the bias is torch's two biases summed)."""
         arrays = {"obs_offset": np.asarray(offset, dtype=np.float64), "obs_scale": np.asarray(scale, np.float64),
                   "action_low": np.asarray(low, dtype=np.float64), "action_high": np.asarray(high, np.float64)}
         ops = []
@@ -111,6 +126,11 @@ class ExportedPolicy:
                 if bias is not None:
                     arrays[f"layer{index}.bias"] = np.asarray(bias, dtype=np.float32)
                     entry["bias"] = f"layer{index}.bias"
+            elif op == "lstm":
+                entry = {"op": op}
+                for key, value in zip(("weight_ih", "weight_hh", "bias"), args, strict=True):
+                    arrays[f"layer{index}.{key}"] = np.asarray(value, dtype=np.float32)
+                    entry[key] = f"layer{index}.{key}"
             elif op == "leaky_relu":
                 entry = {"op": op, "slope": float(args[0])}
             elif op == "hardtanh":
@@ -161,6 +181,17 @@ class ExportedPolicy:
                     bias = arrays.get(op["bias"])
                     if bias is None or bias.shape != (width,):
                         raise ExportError(f"layer {index}: a bias of shape ({width},) is needed")
+            if op["op"] == "lstm":
+                weight_ih, weight_hh, bias = (arrays.get(op.get(key)) for key in ("weight_ih", "weight_hh", "bias"))
+                if weight_ih is None or weight_ih.ndim != 2 or weight_ih.shape[1] != width or \
+                        weight_ih.shape[0] % 4 or weight_ih.shape[0] == 0:
+                    raise ExportError(f"layer {index}: an lstm needs a weight_ih of shape (4 × hidden, {width})")
+                hidden = weight_ih.shape[0] // 4
+                if weight_hh is None or weight_hh.shape != (4 * hidden, hidden):
+                    raise ExportError(f"layer {index}: an lstm needs a weight_hh of shape ({4 * hidden}, {hidden})")
+                if bias is None or bias.shape != (4 * hidden,):
+                    raise ExportError(f"layer {index}: an lstm needs a bias of shape ({4 * hidden},)")
+                width = hidden
             for key in {"leaky_relu": ("slope",), "hardtanh": ("min", "max")}.get(op["op"], ()):
                 if not (isinstance(op.get(key), (int, float)) and math.isfinite(op[key])):
                     raise ExportError(f"layer {index}: {op['op']} needs a finite {key!r}")
@@ -168,6 +199,8 @@ class ExportedPolicy:
             raise ExportError(f"the network gives {width} outputs for {arrays['action_low'].shape[0]} actions")
 
     def _weights(self, op: dict):
+        if op["op"] == "lstm":
+            return tuple(self.arrays[op[key]] for key in ("weight_ih", "weight_hh", "bias"))
         if op["op"] != "linear":
             return None
         bias = self.arrays[op["bias"]] if op.get("bias") is not None else None
@@ -188,13 +221,43 @@ class ExportedPolicy:
 
     def __call__(self, observation) -> np.ndarray:
         """Actions (n, act) as float32 for observations (n, >= obs), or one action (act,) for one observation
-        (obs,), as ``env.step`` takes it; the leading columns are read."""
+        (obs,), as ``env.step`` takes it; the leading columns are read. A recurrent policy (``state_size`` > 0)
+        needs its state: :meth:`step`, or :func:`segway_gym.export.load_policy`'s shell that keeps it."""
+        if self.state_size:
+            raise ExportError("a recurrent policy acts on its state too: call step(observation, state), or load "
+                              "it with segway_gym.export.load_policy, which keeps the state per episode")
+        return self.step(observation)[0]
+
+    def initial_state(self, num_envs: int) -> np.ndarray:
+        """The state of ``num_envs`` episodes at their start: zeros (n, state_size), as RecurrentPPO starts."""
+        return np.zeros((num_envs, self.state_size), dtype=np.float32)
+
+    def step(self, observation, state=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(actions, next state)`` for observations (n, >= obs) and the state (n, state_size) they act in (None:
+        an episode's start); one observation (obs,) and one state (state_size,) give one action and state."""
         if np.ndim(observation) == 1:
-            return self(np.asarray(observation)[None])[0]
+            actions, state = self.step(np.asarray(observation)[None],
+                                       None if state is None else np.asarray(state)[None])
+            return actions[0], state[0]
         x = self.preprocess(observation)
-        for op, weights in self.layers:
+        if state is None:
+            state = self.initial_state(len(x))
+        state = np.asarray(state, dtype=np.float32)
+        if state.shape != (len(x), self.state_size):
+            raise ValueError(f"state must have shape ({len(x)}, {self.state_size}), got {state.shape}")
+        next_state = np.empty_like(state)
+        for (op, weights), slices in zip(self.layers, self.state_slices, strict=True):
             name = op["op"]
-            if name == "linear":
+            if name == "lstm":
+                weight_ih, weight_hh, bias = weights
+                hidden, cell = state[:, slices[0]], state[:, slices[1]]
+                gates = x @ weight_ih.T + hidden @ weight_hh.T + bias
+                size = weight_hh.shape[1]
+                sigmoid = np.float32(0.5) + np.float32(0.5) * np.tanh(np.float32(0.5) * gates)  # no exp overflow
+                cell = sigmoid[:, size:2 * size] * cell + sigmoid[:, :size] * np.tanh(gates[:, 2 * size:3 * size])
+                x = sigmoid[:, 3 * size:] * np.tanh(cell)
+                next_state[:, slices[0]], next_state[:, slices[1]] = x, cell
+            elif name == "linear":
                 weight, bias = weights
                 x = x @ weight.T
                 if bias is not None:
@@ -212,10 +275,10 @@ class ExportedPolicy:
         low, high = self.arrays["action_low"], self.arrays["action_high"]
         post = self.metadata["postprocess"]
         if post == "clip":
-            return np.clip(x, low, high).astype(np.float32)
+            return np.clip(x, low, high).astype(np.float32), next_state
         if post == "tanh_rescale":
             x = np.tanh(x)
-        return (low + 0.5 * (x.astype(np.float64) + 1.0) * (high - low)).astype(np.float32)
+        return (low + 0.5 * (x.astype(np.float64) + 1.0) * (high - low)).astype(np.float32), next_state
 
     # Files ----------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:

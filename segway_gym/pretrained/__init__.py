@@ -22,7 +22,7 @@ import json
 from pathlib import Path
 
 from segway_gym.envs.registration import DEFAULT_ENV_ID
-from segway_gym.export.history import with_history
+from segway_gym.export.history import with_memory
 from segway_gym.export.policy import ExportedPolicy, ExportError
 
 HERE = Path(__file__).resolve().parent
@@ -59,7 +59,7 @@ def path(env_id: str, algo: str) -> Path:
 
 def load(env_id: str = DEFAULT_ENV_ID, algo: str = "ppo"):
     """A shipped agent, ready to act: ``policy(obs)`` gives the action for ``env.step``."""
-    return with_history(ExportedPolicy.load(path(env_id, algo)))
+    return with_memory(ExportedPolicy.load(path(env_id, algo)))
 
 
 def parse(spec: str, default_env: str | None = None) -> tuple[str, str]:

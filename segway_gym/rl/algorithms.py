@@ -4,13 +4,27 @@ from __future__ import annotations
 
 from segway_gym.errors import PolicyError
 
-ALGORITHMS = ("ppo", "sac", "td3", "a2c")
+ALGORITHMS = ("ppo", "sac", "td3", "a2c", "ppo_lstm")
+"""SB3's PPO, SAC, TD3 and A2C, and sb3-contrib's RecurrentPPO as ``ppo_lstm`` (RL Baselines3 Zoo's name)."""
+RECURRENT = ("ppo_lstm",)
+"""The algorithms whose policies keep a state (an LSTM's) from step to step."""
 
 
 def algorithm_class(algo: str):
     """The SB3 class of ``algo`` (case-insensitive); PolicyError naming the known ones otherwise."""
-    import stable_baselines3
-
     if not isinstance(algo, str) or algo.lower() not in ALGORITHMS:
         raise PolicyError(f"unknown algorithm {algo!r}: use one of {', '.join(ALGORITHMS)}")
+    if algo.lower() == "ppo_lstm":
+        try:
+            from sb3_contrib import RecurrentPPO
+        except ImportError:
+            raise PolicyError('ppo_lstm needs sb3-contrib: pip install "segway-gym[train]"') from None
+        return RecurrentPPO
+    import stable_baselines3
+
     return getattr(stable_baselines3, algo.upper())
+
+
+def is_recurrent(policy) -> bool:
+    """Whether an SB3 policy keeps a state between steps (sb3-contrib's recurrent policies)."""
+    return hasattr(policy, "lstm_actor")

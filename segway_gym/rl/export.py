@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from segway_gym.export import ExportedPolicy, ExportError, write
+from segway_gym.rl.algorithms import is_recurrent
 
 
 def _layers(module, where: str) -> list[tuple]:
@@ -42,6 +43,18 @@ def _layers(module, where: str) -> list[tuple]:
         return [("softsign",)]
     raise ExportError(f"{where}: {type(module).__name__} cannot be exported (supported: Linear, Tanh, ReLU, "
                       f"LeakyReLU, Hardtanh, Softsign, Identity)")
+
+
+def _lstm_layers(lstm) -> list[tuple]:
+    """A torch LSTM's layers as ``lstm`` ops, one per layer (torch stacks them: each layer reads the one below)."""
+    if lstm.bidirectional or getattr(lstm, "proj_size", 0) or not lstm.bias:
+        raise ExportError("only a unidirectional LSTM with biases and no projection can be exported")
+    layers = []
+    for k in range(lstm.num_layers):
+        weights = [getattr(lstm, f"{name}_l{k}").detach().cpu().numpy() for name in
+                   ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
+        layers.append(("lstm", weights[0], weights[1], weights[2] + weights[3]))
+    return layers
 
 
 def _feature_scale(extractor, size: int) -> tuple[np.ndarray, np.ndarray | None]:
@@ -82,7 +95,13 @@ def _actor(policy) -> tuple[object, list[tuple], str]:
         raise ExportError(f"action distribution {type(distribution).__name__} cannot be exported (a Box action "
                           f"space is needed)")
 
-    if isinstance(policy, ActorCriticPolicy):  # PPO, A2C
+    if is_recurrent(policy):  # RecurrentPPO: the actor's LSTM, then PPO's actor
+        layers = _lstm_layers(policy.lstm_actor)
+        layers += _layers(policy.mlp_extractor.policy_net, "mlp_extractor.policy_net")
+        layers += _layers(policy.action_net, "action_net")
+        extractor = policy.pi_features_extractor
+        tanh = squashes(policy.action_dist)
+    elif isinstance(policy, ActorCriticPolicy):  # PPO, A2C
         layers = _layers(policy.mlp_extractor.policy_net, "mlp_extractor.policy_net")
         layers += _layers(policy.action_net, "action_net")
         extractor = policy.pi_features_extractor

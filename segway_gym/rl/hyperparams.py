@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 
 from segway_gym.errors import ConfigError
-from segway_gym.rl.algorithms import ALGORITHMS, algorithm_class
+from segway_gym.rl.algorithms import ALGORITHMS, RECURRENT, algorithm_class
 from segway_gym.sim.validation import importable_class
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
@@ -176,7 +176,7 @@ def parse_overrides(items: list[str], what: str = "--set") -> dict[str, Any]:
 
 def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     """The hyperparameters with train.py's defaults filled in and every value checked (ConfigError)."""
-    hp = {**DEFAULTS, **hyperparams}
+    hp = {**DEFAULTS, **({"policy": "MlpLstmPolicy"} if algo in RECURRENT else {}), **hyperparams}
     for key in UNSUPPORTED_ZOO_KEYS:
         if key in hp:
             raise ConfigError(f"{key}: an RL Zoo setting that train.py does not support; use rl_zoo3.train for it")
@@ -319,7 +319,8 @@ def resolve_policy(name: str, algo: str, normalize) -> Any:
                               f"zero it is symmetric about): set normalize: false or {{norm_obs: false}}")
         return policy_class
     # The Segway's observations are vectors: SB3's image and dict policies cannot take them.
-    aliases = {alias for alias in algorithm_class(algo).policy_aliases if alias == "MlpPolicy"}
+    vector = "MlpLstmPolicy" if algo in RECURRENT else "MlpPolicy"
+    aliases = {alias for alias in algorithm_class(algo).policy_aliases if alias == vector}
     if name not in aliases:
         known = sorted(aliases | {n for n, (_, algos) in POLICIES.items() if algo in algos})
         raise ConfigError(f"policy {name!r}: {algo.upper()} on a Segway env takes one of {', '.join(known)}")

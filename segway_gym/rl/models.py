@@ -28,7 +28,7 @@ import numpy as np
 
 from segway_gym.errors import PolicyError
 from segway_gym.rl import runs
-from segway_gym.rl.algorithms import algorithm_class
+from segway_gym.rl.algorithms import algorithm_class, is_recurrent
 from segway_gym.rl.hyperparams import parse_python_dict
 
 TRUST_HINT = "pass --trust-pickle to load it with SB3's pickle, if you trust the file"
@@ -39,7 +39,9 @@ class SB3Policy:
 
     With ``frame_stack`` > 1 (a run trained under VecFrameStack) it keeps the last observations of each env, as
     the training env stacked them (:class:`segway_gym.export.history.StackedObservations`, after the
-    normalisation): ``reset(num_envs)`` starts new histories, as the evaluation does for every batch."""
+    normalisation); a recurrent policy (``ppo_lstm``) keeps each env's LSTM state, as RecurrentPPO's ``predict``
+    takes it, from the zeros of an episode's start. ``reset(num_envs)`` starts new histories and states, as the
+    evaluation does for every batch of episodes (a batch of another size than the last starts them too)."""
 
     def __init__(self, policy, obs_normalizer=None, frame_stack: int = 1):
         from segway_gym.export.history import StackedObservations
@@ -50,31 +52,49 @@ class SB3Policy:
         # The leading columns of each observation it was trained on.
         self.observation_size = int(self.policy.observation_space.shape[0]) // self.frame_stack
         self.history = StackedObservations(self.frame_stack, self.observation_size) if self.frame_stack > 1 else None
+        self.recurrent = is_recurrent(self.policy)
+        self._lstm_state = None
+        self._episode_start = np.ones(0, dtype=bool)
 
     def reset(self, num_envs: int) -> None:
         if self.history is not None:
             self.history.reset(num_envs)
+        self._lstm_state, self._episode_start = None, np.ones(num_envs, dtype=bool)
 
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         if self.history is not None:
-            single = obs.ndim == 1
             obs = self.history.push(np.atleast_2d(obs)[:, :self.observation_size])
             obs = obs[0] if single else obs
-        action, _ = self.policy.predict(obs, deterministic=True)
-        return np.clip(action, -1.0, 1.0)
+        if not self.recurrent:
+            action, _ = self.policy.predict(obs, deterministic=True)
+            return np.clip(action, -1.0, 1.0)
+        batch = np.atleast_2d(obs)
+        if len(self._episode_start) != len(batch):
+            self.reset(len(batch))
+        action, self._lstm_state = self.policy.predict(batch, state=self._lstm_state,
+                                                       episode_start=self._episode_start, deterministic=True)
+        self._episode_start = np.zeros(len(batch), dtype=bool)
+        action = np.clip(action, -1.0, 1.0)
+        return action[0] if single else action
 
 
 def zip_algorithm(path: Path) -> str | None:
     """The algorithm an SB3 zip was saved by, from the hyperparameters its ``data`` entry holds (no unpickling):
-    TD3 has a policy delay, SAC a target entropy, PPO epochs, A2C a rollout buffer without them."""
+    RecurrentPPO's policy class comes from sb3-contrib's recurrent module (its text, not the pickle), TD3 has a
+    policy delay, SAC a target entropy, PPO epochs, A2C a rollout buffer without them."""
     try:
         with zipfile.ZipFile(path) as archive:
-            keys = set(json.loads(archive.read("data")))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+            data = json.loads(archive.read("data"))
+        keys = set(data)
+    except (OSError, KeyError, ValueError, TypeError, RecursionError, zipfile.BadZipFile):
         return None
+    policy_class = data.get("policy_class") if isinstance(data, dict) else None
+    if isinstance(policy_class, dict) and policy_class.get("__module__") == "sb3_contrib.common.recurrent.policies":
+        return "ppo_lstm"
     for key, algo in (("policy_delay", "td3"), ("target_entropy", "sac"), ("n_epochs", "ppo"),
                       ("rollout_buffer_class", "a2c")):
         if key in keys:
