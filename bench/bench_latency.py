@@ -2,6 +2,9 @@
 
     python bench/bench_latency.py runs/demo/best_model.zip [--calls 20000]
 
+Any train.py model: a plain MLP, a history of readings (``frame_stack``: the shells stack, the C
+function takes the stack) or a recurrent one (``ppo_lstm``: each call advances its state).
+
 The model is exported to each format in a temporary folder. "C (ctypes)" calls the
 compiled function from Python, so it includes ctypes' own overhead; "C (native)"
 is a C loop timing the function itself, as a controller's firmware would call it.
@@ -30,12 +33,20 @@ NATIVE_MAIN = r"""
 int main(int argc, char **argv) {
     long calls = argc > 1 ? atol(argv[1]) : 1000000;
     float obs[SEGWAY_POLICY_OBS_SIZE] = {0.01f, 0.02f, -0.03f, 0.04f}, action[SEGWAY_POLICY_ACTION_SIZE];
+#ifdef SEGWAY_POLICY_STATE_SIZE
+    float state[SEGWAY_POLICY_STATE_SIZE];
+    segway_policy_reset(state);
+#endif
     volatile float sink = 0.0f;
     struct timespec t0, t1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (long i = 0; i < calls; ++i) {
         obs[0] = (float)(i % 100) * 1e-3f;  /* a new observation each call: nothing to hoist */
+#ifdef SEGWAY_POLICY_STATE_SIZE
+        segway_policy_step(obs, state, action);
+#else
         segway_policy(obs, action);
+#endif
         sink += action[0];
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);
@@ -63,7 +74,8 @@ def main() -> None:
 
     import torch
 
-    from segway_gym.export import load_policy
+    from segway_gym.envs import registration
+    from segway_gym.export import ExportedPolicy, load_policy
     from segway_gym.rl import models
     from segway_gym.rl.export import export_model
 
@@ -71,12 +83,23 @@ def main() -> None:
     folder = Path(tempfile.mkdtemp())
     for suffix in (".npz", ".onnx", ".c"):
         export_model(args.model, folder / f"policy{suffix}")
-    loaded = models.load_model(args.model, {})
-    obs = np.array([[0.01, 0.02, -0.03, 0.04]], dtype=np.float32)
-    single = obs[0]
+    _, env_id, env_kwargs = models.model_settings(Path(args.model), None)
+    env_id = env_id or registration.DEFAULT_ENV_ID
+    loaded = models.load_model(args.model, registration.env_kwargs(env_id, env_kwargs), env_id=env_id)
+    exported = ExportedPolicy.load(folder / "policy.npz")
+    # One observation of the env's size (a stacking policy's shell stacks it; its C function takes the stack).
+    single = np.zeros(loaded.observation_size, dtype=np.float32)
+    single[:4] = [0.01, 0.02, -0.03, 0.04]
+    obs = single[None]
     numpy_policy, onnx_policy = load_policy(folder / "policy.npz"), load_policy(folder / "policy.onnx")
+    for policy in (loaded, numpy_policy, onnx_policy):  # a history or a state for one env
+        if hasattr(policy, "reset"):
+            policy.reset(1)
+    print(f"{args.model}: {env_id}, {exported.metadata.get('algo')}, layers "
+          f"{[op['op'] for op in exported.metadata['layers']]}, state {exported.state_size} floats, "
+          f"frame_stack {exported.metadata.get('frame_stack', 1)}")
     rows = [
-        ("SB3 predict (torch)", per_call(lambda: loaded.model.predict(single, deterministic=True), args.calls // 4)),
+        ("SB3 predict (torch)", per_call(lambda: loaded(single), args.calls // 4)),
         ("onnxruntime", per_call(lambda: onnx_policy(obs), args.calls)),
         ("numpy forward (.npz)", per_call(lambda: numpy_policy(single), args.calls)),
     ]
@@ -84,11 +107,18 @@ def main() -> None:
     if compiler:
         subprocess.run([compiler, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(folder / "policy.so"),
                         str(folder / "policy.c"), "-lm"], check=True)
-        function = ctypes.CDLL(str(folder / "policy.so")).segway_policy
+        library = ctypes.CDLL(str(folder / "policy.so"))
         pointer = ctypes.POINTER(ctypes.c_float)
-        out = np.zeros(1, dtype=np.float32)
-        o, a = single.ctypes.data_as(pointer), out.ctypes.data_as(pointer)
-        rows.append(("C (ctypes)", per_call(lambda: function(o, a), args.calls)))
+        stacked = np.zeros(exported.observation_size, dtype=np.float32)  # the C function's own input
+        stacked[:4] = single[:4]
+        out = np.zeros(exported.action_size, dtype=np.float32)
+        o, a = stacked.ctypes.data_as(pointer), out.ctypes.data_as(pointer)
+        if exported.state_size:
+            state = np.zeros(exported.state_size, dtype=np.float32)
+            s = state.ctypes.data_as(pointer)
+            rows.append(("C (ctypes)", per_call(lambda: library.segway_policy_step(o, s, a), args.calls)))
+        else:
+            rows.append(("C (ctypes)", per_call(lambda: library.segway_policy(o, a), args.calls)))
         (folder / "main.c").write_text(NATIVE_MAIN)
         subprocess.run([compiler, "-std=c99", "-D_POSIX_C_SOURCE=199309L", "-O2", "-o", str(folder / "bench"),
                         str(folder / "main.c"), str(folder / "policy.c"), "-lm"], check=True)

@@ -54,9 +54,10 @@ def tiny_study(out, **kwargs):
 # Search spaces -------------------------------------------------------------------------------------------------
 
 def test_the_packaged_spaces_parse_and_contain_the_tuned_configs():
-    for algo in ("ppo", "sac"):
-        space = load_space(algo, "Segway-v0")
-        hp = complete(load_hyperparams(algo, "Segway-v0"), algo)
+    for algo, env_id in (("ppo", "Segway-v0"), ("sac", "Segway-v0"), ("ppo_lstm", "Segway-v0"),
+                         ("ppo_lstm", "SegwayRobust-v0")):
+        space = load_space(algo, env_id)
+        hp = complete(load_hyperparams(algo, env_id), algo)
         assert set(centre(space, hp)) == {dim.path for dim in space}, algo  # centred: the config lies inside
     assert {dim.path for dim in load_space("ppo", "SegwayRobust-v0")} == {d.path for d in load_space("ppo",
                                                                                                      "Segway-v0")}
