@@ -28,3 +28,9 @@ def algorithm_class(algo: str):
 def is_recurrent(policy) -> bool:
     """Whether an SB3 policy keeps a state between steps (sb3-contrib's recurrent policies)."""
     return hasattr(policy, "lstm_actor")
+
+
+def actor_columns(policy) -> int:
+    """How many leading columns of its observation a policy's actor reads: all, but for an asymmetric critic's
+    policy (:mod:`segway_gym.rl.asymmetric`), whose observation also holds the true state."""
+    return int(getattr(policy, "actor_observation_size", policy.observation_space.shape[0]))

@@ -13,7 +13,7 @@ from segway_gym.envs.task import SegwayTask
 from segway_gym.errors import ConfigError
 from segway_gym.rl import runs
 from segway_gym.rl.algorithms import algorithm_class
-from segway_gym.rl.config import check_batched, task_kwargs
+from segway_gym.rl.config import asymmetric_critic, check_batched, task_kwargs
 from segway_gym.rl.curriculum import SensorCurriculum
 from segway_gym.rl.folder import RunFolder
 from segway_gym.rl.hyperparams import algorithm_kwargs, resolve_policy
@@ -68,13 +68,15 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
     wrappers = hp.get("env_wrapper")
     env_kwargs = training_kwargs(config, env_kwargs)
     training_curriculum(config, env_kwargs)  # a bad curriculum is refused here, before anything trains
+    critic_state = asymmetric_critic(config)
     try:
         if config["vec_env"] == "batched":
             check_batched(config["env_id"], hp)
             env_kwargs = {**env_kwargs, **as_env_kwargs(wrappers)}
             from segway_gym.rl.sb3 import SegwaySB3VecEnv
 
-            venv = SegwaySB3VecEnv(num_envs=hp["n_envs"], seed=config["seed"], env_id=config["env_id"], **env_kwargs)
+            venv = SegwaySB3VecEnv(num_envs=hp["n_envs"], seed=config["seed"], env_id=config["env_id"],
+                                   observe_state=critic_state, **env_kwargs)
             return VecMonitor(venv, filename=str(monitor))
         cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[config["vec_env"]]
         return sb3_make_vec_env(config["env_id"], n_envs=hp["n_envs"], seed=config["seed"], env_kwargs=env_kwargs,
@@ -128,6 +130,12 @@ def build(config: dict, folder: RunFolder, segment: int, checkpoint: Path | None
                                                                           else {}))
         venv = stack_frames(venv, hp)
         policy = resolve_policy(hp["policy"], config["algo"], normalize)
+        if asymmetric_critic(config):  # the actor reads the sensors, the leading columns; the critic all
+            from segway_gym.rl.asymmetric import state_size
+
+            kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}),
+                                       "actor_observation_size": venv.observation_space.shape[0]
+                                       - state_size(config["env_id"])}
         model = cls(policy, venv, seed=config["seed"], device=config["device"],
                     tensorboard_log=str(folder.path / runs.TENSORBOARD), verbose=0, **kwargs)
         return model, venv

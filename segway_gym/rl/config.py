@@ -125,6 +125,26 @@ def new_config(algo: str | None, env_id: str | None, env_kwargs: list[str], seed
     return config
 
 
+def asymmetric_critic(config: dict) -> bool:
+    """Whether the run's policy has a critic that sees the true state (:mod:`segway_gym.rl.asymmetric`), which the
+    batched training env then appends; ConfigError where it cannot be had."""
+    from segway_gym.rl.hyperparams import resolve_policy
+
+    hp = config["hyperparams"]
+    if "Asymmetric" not in str(hp.get("policy", "")):  # only these names resolve to one (no torch import else)
+        return False
+    from segway_gym.rl.asymmetric import is_asymmetric
+
+    if not is_asymmetric(resolve_policy(hp["policy"], config["algo"], hp.get("normalize", False))):
+        return False
+    if config.get("vec_env", "batched") != "batched":
+        raise ConfigError(f"policy {hp['policy']}: its critic reads the true state, which only --vec-env batched "
+                          f"appends to the observations")
+    if hp.get("frame_stack", 1) > 1:
+        raise ConfigError(f"policy {hp['policy']}: an asymmetric critic does not take frame_stack")
+    return True
+
+
 def check_task(config: dict) -> None:
     """The run's task (a registered id's, with the run's env settings) validated as the env will: a one-line
     ConfigError before anything is built. Ids other than segway-gym's are left to their envs. The two-wheeled
@@ -141,6 +161,7 @@ def check_task(config: dict) -> None:
         task.from_kwargs(**task_kwargs(config))
     except (TypeError, ValueError) as error:
         raise ConfigError(f"env settings: {error}") from None
+    asymmetric_critic(config)  # refused here, before a folder is made, where it cannot be had
     if is_two_wheel(config["env_id"]):
         planar_only = [key for key in ("eval_roa", "eval_conditions", "curriculum")
                        if config["hyperparams"].get(key)]

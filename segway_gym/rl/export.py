@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from segway_gym.export import ExportedPolicy, ExportError, write
-from segway_gym.rl.algorithms import is_recurrent
+from segway_gym.rl.algorithms import actor_columns, is_recurrent
 
 
 def _layers(module, where: str) -> list[tuple]:
@@ -62,9 +62,10 @@ def _feature_scale(extractor, size: int) -> tuple[np.ndarray, np.ndarray | None]
     matrix of a linear one (ErrorObservation; else None), which the first layer absorbs."""
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
+    from segway_gym.rl.asymmetric import LeadingColumns
     from segway_gym.rl.symmetric import ErrorObservation, ScaledObservation
 
-    if isinstance(extractor, FlattenExtractor):
+    if isinstance(extractor, (FlattenExtractor, LeadingColumns)):
         return np.ones(size), None
     if isinstance(extractor, ScaledObservation):
         return extractor.scale.detach().cpu().numpy().astype(np.float64), None
@@ -114,7 +115,8 @@ def _actor(policy) -> tuple[object, list[tuple], str]:
         layers = _layers(policy.actor.mu, "actor.mu")  # ends with its own tanh
         extractor, tanh = policy.actor.features_extractor, False
     else:
-        raise ExportError(f"policy {type(policy).__name__} cannot be exported (PPO, A2C, SAC and TD3 policies can)")
+        raise ExportError(f"policy {type(policy).__name__} cannot be exported (PPO, A2C, SAC, TD3 and RecurrentPPO "
+                          f"policies can)")
     if tanh and not policy.squash_output:
         raise ExportError("a tanh-squashed distribution without squash_output is not SB3's convention")
     return extractor, layers, "tanh_rescale" if tanh else ("rescale" if policy.squash_output else "clip")
@@ -130,7 +132,7 @@ def from_sb3(model, vecnormalize=None, frame_stack: int = 1, **metadata) -> Expo
     policy = getattr(model, "policy", model)
     if not isinstance(policy.action_space, spaces.Box) or not isinstance(policy.observation_space, spaces.Box):
         raise ExportError("only Box observation and action spaces can be exported")
-    size = int(np.prod(policy.observation_space.shape))
+    size = actor_columns(policy)  # an asymmetric critic's actor reads only the leading columns: the sensors
     extractor, layers, post = _actor(policy)
     scale, matrix = _feature_scale(extractor, size)
     if matrix is not None:
@@ -143,9 +145,9 @@ def from_sb3(model, vecnormalize=None, frame_stack: int = 1, **metadata) -> Expo
             raise ExportError("VecNormalize before an ErrorObservation extractor cannot be exported")
         if not np.all(scale == 1.0) and vecnormalize.clip_obs is not None:
             raise ExportError("VecNormalize's clipping before a ScaledObservation extractor cannot be exported")
-        offset = np.tile(np.asarray(vecnormalize.obs_rms.mean, dtype=np.float64), frame_stack)
+        offset = np.tile(np.asarray(vecnormalize.obs_rms.mean, dtype=np.float64), frame_stack)[:size]
         scale = scale * np.tile(np.sqrt(np.asarray(vecnormalize.obs_rms.var, dtype=np.float64)
-                                        + vecnormalize.epsilon), frame_stack)
+                                        + vecnormalize.epsilon), frame_stack)[:size]
         clip = float(vecnormalize.clip_obs)
     if frame_stack > 1:
         metadata["frame_stack"] = int(frame_stack)

@@ -299,7 +299,9 @@ def resolve_policy(name: str, algo: str, normalize) -> Any:
     short name, or a policy class by its dotted path (as RL Zoo takes it)."""
     from stable_baselines3.common.policies import BasePolicy
 
-    from segway_gym.rl.symmetric import POLICIES
+    from segway_gym.rl import asymmetric, symmetric
+
+    POLICIES = {**symmetric.POLICIES, **asymmetric.POLICIES}  # noqa: N806 -- the two modules' tables, as one
 
     by_path = {f"{cls.__module__}.{cls.__qualname__}": short for short, (cls, _) in POLICIES.items()}
     if name in by_path:
@@ -314,7 +316,7 @@ def resolve_policy(name: str, algo: str, normalize) -> Any:
         if algo not in algos:
             raise ConfigError(f"policy {name!r} serves {', '.join(algos)}, not {algo}")
         norm_obs = normalize.get("norm_obs", True) if isinstance(normalize, dict) else bool(normalize)
-        if norm_obs:
+        if norm_obs and issubclass(policy_class, symmetric.MIRROR_POLICIES):
             raise ConfigError(f"policy {name!r} needs raw observations (VecNormalize's running mean moves the "
                               f"zero it is symmetric about): set normalize: false or {{norm_obs: false}}")
         return policy_class

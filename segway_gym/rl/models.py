@@ -28,7 +28,7 @@ import numpy as np
 
 from segway_gym.errors import PolicyError
 from segway_gym.rl import runs
-from segway_gym.rl.algorithms import algorithm_class, is_recurrent
+from segway_gym.rl.algorithms import actor_columns, algorithm_class, is_recurrent
 from segway_gym.rl.hyperparams import parse_python_dict
 
 TRUST_HINT = "pass --trust-pickle to load it with SB3's pickle, if you trust the file"
@@ -53,6 +53,12 @@ class SB3Policy:
         self.observation_size = int(self.policy.observation_space.shape[0]) // self.frame_stack
         self.history = StackedObservations(self.frame_stack, self.observation_size) if self.frame_stack > 1 else None
         self.recurrent = is_recurrent(self.policy)
+        # An asymmetric critic's policy observes the sensors and the true state; its actor reads only the sensors,
+        # so the state columns are zeros here (the critic's value is not used to act).
+        self.actor_size = actor_columns(self.policy)
+        self.padding = int(self.policy.observation_space.shape[0]) - self.actor_size if not self.history else 0
+        if self.padding:
+            self.observation_size = self.actor_size
         self._lstm_state = None
         self._episode_start = np.ones(0, dtype=bool)
 
@@ -64,6 +70,9 @@ class SB3Policy:
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
+        if self.padding:
+            sensors = obs[..., :self.actor_size]
+            obs = np.concatenate([sensors, np.zeros((*sensors.shape[:-1], self.padding), np.float32)], axis=-1)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         if self.history is not None:
@@ -163,15 +172,17 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
     probe = SegwaySB3VecEnv(num_envs=1, env_id=env_id, **env_kwargs)
     data = zip_json(path)
     frame_stack = int(((config or {}).get("hyperparams") or {}).get("frame_stack", 1) or 1)
+    state_columns = critic_state_columns(config)
     check_spaces(path, box_of(data.get("observation_space"), "observation space", path),
-                 box_of(data.get("action_space"), "action space", path), probe, frame_stack)  # before loading
+                 box_of(data.get("action_space"), "action space", path), probe, frame_stack,
+                 state_columns)  # before loading
     if trust_pickle:
         policy, normalizer = _load_with_pickle(path, algo, config, normalises, probe)
     else:
         if config is None:
             raise PolicyError(f"{path}: no run folder beside it says how its policy was built, and reading the "
                               f"zip's settings would unpickle them; {TRUST_HINT}")
-        policy = build_policy(path, algo, config)
+        policy = build_policy(path, algo, config, state_columns)
         normalizer = None
         if normalises:
             arrays = runs.vecnormalize_for(path).with_suffix(".npz")
@@ -185,14 +196,34 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
             from segway_gym.rl import normalization
 
             normalizer = normalization.load(arrays)
-    check_spaces(path, policy.observation_space, policy.action_space, probe, frame_stack)
+    check_spaces(path, policy.observation_space, policy.action_space, probe, frame_stack, state_columns)
     return SB3Policy(policy, normalizer, frame_stack)
 
 
-def check_spaces(path: Path, observation_space, action_space, env, frame_stack: int = 1) -> None:
+def critic_state_columns(config: dict | None) -> int:
+    """How many columns of true state the run's training env appended for an asymmetric critic
+    (:mod:`segway_gym.rl.asymmetric`): 0 for any other policy, or without a run config."""
+    from segway_gym.errors import ConfigError
+    from segway_gym.rl.config import asymmetric_critic
+
+    try:
+        if config is None or not asymmetric_critic({"algo": "ppo", **config}):
+            return 0
+    except (ConfigError, KeyError):
+        return 0  # the loader refuses the config itself, naming what is wrong
+    from segway_gym.rl.asymmetric import state_size
+
+    return state_size(config.get("env_id"))
+
+
+def check_spaces(path: Path, observation_space, action_space, env, frame_stack: int = 1,
+                 state_columns: int = 0) -> None:
     """A model's spaces against the env's: it may read the first columns of a longer observation, not more (of
-    each of the ``frame_stack`` observations a stacking model reads at once)."""
+    each of the ``frame_stack`` observations a stacking model reads at once; an asymmetric critic's model also
+    observed ``state_columns`` of true state after the sensors, which its actor does not read)."""
     size, env_size = observation_space.shape, env.observation_space.shape
+    if state_columns and len(size) == 1:
+        size = (size[0] - state_columns,)
     if frame_stack > 1:
         if len(size) != 1 or size[0] != frame_stack * env_size[0]:
             raise PolicyError(f"{path}: the model observes shape {size}, {frame_stack} stacked observations of the "
@@ -265,9 +296,10 @@ def box_of(entry, what: str, path: Path):
         raise PolicyError(f"{path}: its {what} cannot be read from the zip's JSON ({error}); {TRUST_HINT}") from None
 
 
-def build_policy(path: Path, algo: str, config: dict):
+def build_policy(path: Path, algo: str, config: dict, state_columns: int = 0):
     """The SB3 policy of a model, built as SB3 builds it from the run's own configuration and the spaces the
-    zip states, with the weights of its ``policy.pth`` (``torch.load(weights_only=True)``): no pickle is read."""
+    zip states, with the weights of its ``policy.pth`` (``torch.load(weights_only=True)``): no pickle is read.
+    An asymmetric critic's actor reads all but the last ``state_columns`` of the observation."""
     import torch
 
     from segway_gym.errors import ConfigError
@@ -284,8 +316,10 @@ def build_policy(path: Path, algo: str, config: dict):
         raise PolicyError(f"{path}: its run's config cannot rebuild the policy ({error}); {TRUST_HINT}") from None
     if isinstance(policy_class, str):
         policy_class = algorithm_class(algo).policy_aliases[policy_class]
-    if algo in ("ppo", "a2c", "sac"):  # what SB3's _setup_model passes (off-policy: through policy_kwargs)
+    if algo in ("ppo", "a2c", "sac", "ppo_lstm"):  # what SB3's _setup_model passes (off-policy: policy_kwargs)
         kwargs["use_sde"] = bool(data.get("use_sde", False))
+    if state_columns:
+        kwargs["actor_observation_size"] = int(observation_space.shape[0]) - state_columns
     try:
         policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
         with zipfile.ZipFile(path) as archive:

@@ -16,8 +16,10 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from segway_gym.envs.registration import batch_class
+from segway_gym.envs.registration import batch_class, is_two_wheel
 from segway_gym.envs.task import PARAMS_INFO
+from segway_gym.envs.task import STATE_NAMES as PLANAR_STATE
+from segway_gym.sim.two_wheel import STATE_NAMES as TWO_WHEEL_STATE
 
 
 def _per_env(info: dict, num_envs: int) -> list[dict[str, Any]]:
@@ -45,11 +47,26 @@ class SegwaySB3VecEnv(VecEnv):
     ``infos[i]["TimeLimit.truncated"]`` says the end was the time limit. The
     vector env's partial ``reset_mask`` reset gives exactly that. ``seed(s)``
     takes effect at the next ``reset()``, as for SB3's own VecEnvs.
+
+    ``observe_state=True`` appends each env's true state (the batch's ``state``:
+    4 values on a track, 7 on a floor) after its observation, terminal ones
+    included: what an asymmetric critic reads in training
+    (:mod:`segway_gym.rl.asymmetric`); the actor reads only the leading columns.
     """
 
-    def __init__(self, num_envs: int = 1, seed: int | None = None, env_id: str | None = None, **env_kwargs: Any):
+    def __init__(self, num_envs: int = 1, seed: int | None = None, env_id: str | None = None,
+                 observe_state: bool = False, **env_kwargs: Any):
         self.venv = batch_class(env_id)(num_envs=num_envs, **env_kwargs)
-        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self.observe_state = bool(observe_state)
+        space = self.venv.single_observation_space
+        if self.observe_state:
+            from gymnasium import spaces
+
+            state_size = len(TWO_WHEEL_STATE if is_two_wheel(env_id) else PLANAR_STATE)  # asymmetric.state_size
+            bound = np.finfo(np.float32).max
+            space = spaces.Box(np.concatenate([space.low, np.full(state_size, -bound, np.float32)]),
+                               np.concatenate([space.high, np.full(state_size, bound, np.float32)]), dtype=np.float32)
+        super().__init__(num_envs, space, self.venv.single_action_space)
         self.render_mode = self.venv.render_mode
         self._seed = seed
         self._actions: np.ndarray | None = None
@@ -59,13 +76,22 @@ class SegwaySB3VecEnv(VecEnv):
         self._seed = None  # a seed applies once; later resets continue the stream
         self._reset_seeds()
         self._reset_options()
-        return obs
+        return self._with_state(obs)
+
+    def _with_state(self, obs: np.ndarray) -> np.ndarray:
+        """The observations, followed by the true states where ``observe_state`` asks for them."""
+        if not self.observe_state:
+            return obs
+        bound = float(np.finfo(np.float32).max)  # a diverged state as the envs clip their observations: NaN is 0
+        state = np.nan_to_num(self.venv.state, nan=0.0, posinf=bound, neginf=-bound)
+        return np.concatenate([obs, np.clip(state, -bound, bound).astype(np.float32)], axis=1)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        obs = self._with_state(obs)
         done = terminated | truncated
         infos = _per_env(info, self.num_envs)
         if done.any():
@@ -73,7 +99,7 @@ class SegwaySB3VecEnv(VecEnv):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             reset_obs, reset_info = self.venv.reset(options={"reset_mask": done})
-            obs[done] = reset_obs[done]
+            obs[done] = self._with_state(reset_obs)[done]
             if PARAMS_INFO in reset_info:  # the new episodes' machines
                 for i, params in enumerate(_per_env({PARAMS_INFO: reset_info[PARAMS_INFO]}, self.num_envs)):
                     if done[i]:

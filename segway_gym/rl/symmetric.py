@@ -177,6 +177,8 @@ POLICIES = {
     "MirrorTD3Policy": (MirrorTD3Policy, ("td3",)),
 }
 """Policy names a hyperparameter file may use, with the algorithms each serves."""
+MIRROR_POLICIES = (MirrorActorCriticPolicy, MirrorSACPolicy, MirrorTD3Policy)
+"""The odd actors' classes: each needs raw observations (or a normalisation that only scales)."""
 FEATURES_EXTRACTORS = {"ScaledObservation": ScaledObservation, "ErrorObservation": ErrorObservation,
                        "FlattenExtractor": FlattenExtractor}
 """Features extractors a hyperparameter file may name."""
