@@ -1,5 +1,5 @@
-"""Env-steps/s of the two-wheeled batch (SegwayTurn-v0, SegwayPath-v0) against CartPoleVectorEnv and the planar
-batch on its numpy backend, in one process.
+"""Env-steps/s of the two-wheeled batch (SegwayTurn-v0, SegwayPath-v0, SegwayPathRobust-v0) against
+CartPoleVectorEnv and the planar batch on its numpy backend, in one process.
 
     python bench/bench_two_wheel.py [--sizes 1 64 1024 4096] [--rounds 5] [--seconds 0.5]
 
@@ -18,6 +18,7 @@ from bench_vector import rate  # a sibling script: python bench/bench_two_wheel.
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 from segway_gym import SegwayVectorEnv, TwoWheelVectorEnv
+from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS
 
 
 def main() -> None:
@@ -26,13 +27,15 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=0.5, help="per measurement")
     args = parser.parse_args()
-    print(f"{'N':>6} {'CartPole':>12} {'planar numpy':>13} {'Turn':>12} {'Path':>12}   time per step vs CartPole: "
-          f"planar, Turn, Path")
+    print(f"{'N':>6} {'CartPole':>12} {'planar numpy':>13} {'Turn':>12} {'Path':>12} {'Path robust':>12}   "
+          f"time per step vs CartPole: planar, Turn, Path, Path robust")
     for n in args.sizes:
         envs = {"cartpole": CartPoleVectorEnv(num_envs=n), "planar": SegwayVectorEnv(n, backend="numpy"),
-                "turn": TwoWheelVectorEnv(n, goal="ride"), "path": TwoWheelVectorEnv(n, goal="path")}
+                "turn": TwoWheelVectorEnv(n, goal="ride"), "path": TwoWheelVectorEnv(n, goal="path"),
+                "robust": TwoWheelVectorEnv(n, **TWO_WHEEL_DEFAULTS["SegwayPathRobust-v0"])}
         actions = {"cartpole": np.ones(n, dtype=np.int64), "planar": np.full((n, 1), 0.05, dtype=np.float32),
-                   "turn": np.full((n, 2), 0.05, dtype=np.float32), "path": np.full((n, 2), 0.05, dtype=np.float32)}
+                   "turn": np.full((n, 2), 0.05, dtype=np.float32), "path": np.full((n, 2), 0.05, dtype=np.float32),
+                   "robust": np.full((n, 2), 0.05, dtype=np.float32)}
         for env in envs.values():
             env.reset(seed=0)
         results = {name: [] for name in envs}
@@ -41,9 +44,9 @@ def main() -> None:
                 results[name].append(rate(lambda e=env, a=actions[name]: e.step(a), n, args.seconds))
         med = {name: statistics.median(values) for name, values in results.items()}
         slower = [statistics.median(c / x for c, x in zip(results["cartpole"], results[name], strict=True))
-                  for name in ("planar", "turn", "path")]
+                  for name in ("planar", "turn", "path", "robust")]
         print(f"{n:>6} {med['cartpole']:>12,.0f} {med['planar']:>13,.0f} {med['turn']:>12,.0f} {med['path']:>12,.0f}"
-              f"   {slower[0]:.1f}x, {slower[1]:.1f}x, {slower[2]:.1f}x")
+              f" {med['robust']:>12,.0f}   {', '.join(f'{x:.1f}x' for x in slower)}")
 
 
 if __name__ == "__main__":
