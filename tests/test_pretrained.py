@@ -31,7 +31,9 @@ def test_manifest_says_how_each_was_trained(env_id, algo):
     assert algo == training["algo"] if not training.get("hyperparams") else algo.startswith(training["algo"] + "-")
     assert isinstance(training["seed"], int) and training["steps"] > 0
     assert len(training["commit"].split("-")[0]) == 40 and not training["commit"].endswith("dirty")
-    assert training["config"]["policy"] and training["command"].startswith("train.py")
+    command = training["command"].split()
+    assert training["config"]["policy"] and (command[0].endswith("train.py") or command[:2] == [
+        command[0], "train"] and command[0].endswith("segway-gym"))  # train.py, or the console command
     path = pretrained.path(env_id, algo)
     assert path.stat().st_size < 100_000  # a few tens of KB
     with np.load(path, allow_pickle=False) as data:  # plain arrays: no pickle needed, none allowed
