@@ -86,3 +86,38 @@ def sb3_log_folder(tmp_path_factory):
         del os.environ["SB3_LOGDIR"]
     else:
         os.environ["SB3_LOGDIR"] = previous
+
+
+def train_resume_export_evaluate(tmp_path: Path, *train_args: str) -> tuple[Path, dict]:
+    """A short train.py run of ``train_args``, resumed, exported to the three formats and evaluated with its two
+    loadable exports: (run folder, the evaluation's rows by policy), each step checked to succeed."""
+    out = tmp_path / "run"
+    first = run_script("train.py", *train_args, "--out", str(out), "--no-progress")
+    assert first.returncode == 0, first.stderr
+    resumed = run_script("train.py", "--resume", str(out), "--timesteps", "3072", "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr
+    for suffix in (".npz", ".onnx", ".c"):
+        result = run_script("export.py", str(out / "best_model.zip"), "--out", str(tmp_path / f"policy{suffix}"))
+        assert result.returncode == 0, result.stderr
+    evaluated = run_script("evaluate.py", str(out / "best_model.zip"), str(tmp_path / "policy.npz"),
+                           str(tmp_path / "policy.onnx"), "--episodes", "6", "--out", str(tmp_path / "eval"),
+                           "--no-plots")
+    assert evaluated.returncode == 0, evaluated.stderr
+    import json
+
+    return out, json.loads((tmp_path / "eval" / "results.json").read_text())["policies"]
+
+
+def compile_c_library(source: Path):
+    """The ctypes library of a C export, compiled as strictly as the export tests compile it (skips without a C
+    compiler)."""
+    import ctypes
+    import shutil
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    library = source.with_suffix(".so")
+    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
+                    "-o", str(library), str(source), "-lm"], check=True, capture_output=True)
+    return ctypes.CDLL(str(library))

@@ -1,7 +1,6 @@
 """The asymmetric critic: in training the critic also reads the true state the batched env appends, the actor only
 the sensors; evaluation, export and the loader see the sensors alone."""
 
-import json
 
 import numpy as np
 import pytest
@@ -90,24 +89,12 @@ def test_what_an_asymmetric_critic_cannot_have_is_refused_in_one_line(args, mess
 
 @pytest.mark.slow
 def test_an_asymmetric_run_trains_resumes_exports_and_evaluates_on_the_sensors(tmp_path):
-    from tests.conftest import run_script
+    from tests.conftest import train_resume_export_evaluate
 
-    out = tmp_path / "run"
-    first = run_script("train.py", "--algo", "ppo", "--env", "SegwayRobust-v0", "--set",
-                       "policy:AsymmetricMlpPolicy", "n_steps:64", "batch_size:128", "--n-envs", "4",
-                       "--timesteps", "1024", "--eval-freq", "512", "--out", str(out), "--no-progress")
-    assert first.returncode == 0, first.stderr
-    resumed = run_script("train.py", "--resume", str(out), "--timesteps", "1536", "--no-progress")
-    assert resumed.returncode == 0, resumed.stderr
-    for suffix in (".npz", ".onnx", ".c"):
-        result = run_script("export.py", str(out / "best_model.zip"), "--out", str(tmp_path / f"policy{suffix}"))
-        assert result.returncode == 0, result.stderr
+    out, rows = train_resume_export_evaluate(tmp_path, "--algo", "ppo", "--env", "SegwayRobust-v0", "--set",
+                                             "policy:AsymmetricMlpPolicy", "n_steps:64", "batch_size:128",
+                                             "--n-envs", "4", "--timesteps", "2048", "--eval-freq", "1024")
     assert "#define SEGWAY_POLICY_OBS_SIZE 5" in (tmp_path / "policy.h").read_text()
-    evaluated = run_script("evaluate.py", str(out / "best_model.zip"), str(tmp_path / "policy.npz"),
-                           str(tmp_path / "policy.onnx"), "--episodes", "6", "--out", str(tmp_path / "eval"),
-                           "--no-plots")
-    assert evaluated.returncode == 0, evaluated.stderr
-    rows = json.loads((tmp_path / "eval" / "results.json").read_text())["policies"]
     for name in ("policy.npz", "policy.onnx"):
         assert rows[name]["mean_return"] == pytest.approx(rows["best_model"]["mean_return"], rel=1e-4)
     # Read without pickle, the model acts as SB3's own load of it, whatever the state columns hold.

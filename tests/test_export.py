@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import run_script
+from conftest import compile_c_library, run_script
 from stable_baselines3 import A2C, PPO, SAC, TD3
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -71,13 +71,7 @@ def observations(n=10_000, seed=0):
 
 
 def compile_c(source: Path, actions: int = 1):
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler")
-    library = source.with_suffix(".so")
-    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
-                    "-o", str(library), str(source), "-lm"], check=True, capture_output=True)
-    function = ctypes.CDLL(str(library)).segway_policy
+    function = compile_c_library(source).segway_policy
     pointer = ctypes.POINTER(ctypes.c_float)
     function.argtypes, function.restype = [pointer, pointer], None
 

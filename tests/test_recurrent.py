@@ -4,8 +4,6 @@ in evaluation, and exported as pure functions with explicit state, equal to ``pr
 import ctypes
 import json
 import re
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -39,13 +37,9 @@ def recurrent_policy(layers: int = 1, hidden: int = 16, seed: int = 0):
 
 def c_stepper(source, state_size: int):
     """The compiled ``segway_policy_step`` of a recurrent C export, as ``step(obs, state) -> (action, state)``."""
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler")
-    library = source.with_suffix(".so")
-    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
-                    "-o", str(library), str(source), "-lm"], check=True, capture_output=True)
-    lib = ctypes.CDLL(str(library))
+    from tests.conftest import compile_c_library
+
+    lib = compile_c_library(source)
     pointer = ctypes.POINTER(ctypes.c_float)
     lib.segway_policy_step.argtypes, lib.segway_policy_reset.argtypes = [pointer] * 3, [pointer]
     lib.segway_policy_step.restype = lib.segway_policy_reset.restype = None
@@ -152,23 +146,11 @@ def test_ppo_lstm_is_named_by_the_zip_itself(tmp_path):
 
 @pytest.mark.slow
 def test_a_ppo_lstm_run_trains_resumes_exports_and_evaluates_alike_in_every_format(tmp_path):
-    from tests.conftest import run_script
+    from tests.conftest import train_resume_export_evaluate
 
-    out = tmp_path / "run"
-    first = run_script("train.py", "--algo", "ppo_lstm", "--env", "SegwayRobust-v0", "--timesteps", "2048",
-                       "--n-envs", "4", "--set", "n_steps:64", "batch_size:128", "--eval-freq", "1024",
-                       "--out", str(out), "--no-progress")
-    assert first.returncode == 0, first.stderr
-    resumed = run_script("train.py", "--resume", str(out), "--timesteps", "3072", "--no-progress")
-    assert resumed.returncode == 0, resumed.stderr
-    for suffix in (".npz", ".onnx", ".c"):
-        result = run_script("export.py", str(out / "best_model.zip"), "--out", str(tmp_path / f"policy{suffix}"))
-        assert result.returncode == 0, result.stderr
-    evaluated = run_script("evaluate.py", str(out / "best_model.zip"), str(tmp_path / "policy.npz"),
-                           str(tmp_path / "policy.onnx"), "--episodes", "6", "--out", str(tmp_path / "eval"),
-                           "--no-plots")
-    assert evaluated.returncode == 0, evaluated.stderr
-    rows = json.loads((tmp_path / "eval" / "results.json").read_text())["policies"]
+    out, rows = train_resume_export_evaluate(tmp_path, "--algo", "ppo_lstm", "--env", "SegwayRobust-v0",
+                                             "--timesteps", "2048", "--n-envs", "4", "--set", "n_steps:64",
+                                             "batch_size:128", "--eval-freq", "1024")
     zip_row = rows["best_model"]
     for name in ("policy.npz", "policy.onnx"):  # one table for the zip and both exports
         for key in ("mean_return", "mean_cost", "success_rate"):
