@@ -194,10 +194,11 @@ class TwoWheelVectorEnv(VectorEnv):
             if ended.any():  # drawn now, put in place once this step's push has acted
                 next_pushes = ended, task.pushes.floor_schedule(self.np_random, end[ended], task.dt)
         commanded = history[task.action_delay]
+        push = (self._force[0], self._force[1]) if task.pushes.enabled else (0.0, 0.0)  # no array work without
         with np.errstate(all="ignore"):
             moved, left, right = actuate(tuple(self._state), self._torques[0], self._torques[1], commanded[0],
                                          commanded[1], self._max_torque, self._torque_noise[:, 0],
-                                         self._torque_noise[:, 1], task.torque_noise, self._force[0], self._force[1],
+                                         self._torque_noise[:, 1], task.torque_noise, *push,
                                          task.motor_time_constant, task.dt, task.substeps, self._machine, np.sin,
                                          np.cos, np.minimum, np.maximum)
         if next_pushes is not None:
