@@ -35,8 +35,10 @@ def tune(*args, timeout=300):
 
 
 def states(storage, name):
+    """The states of a study's trials, but those a worker gave up at once because another took the study's last
+    place in the same moment (never trained: ``over_budget``)."""
     study = optuna.load_study(study_name=name, storage=storage)
-    return [t.state.name for t in study.trials], study
+    return [t.state.name for t in study.trials if not t.user_attrs.get("over_budget")], study
 
 
 def journal(out: Path):
@@ -236,6 +238,19 @@ def test_a_signal_as_a_trial_ends_stops_the_worker_there(tmp_path, monkeypatch):
     assert work(study, 0, lambda line: None) == "interrupted"
     names, _ = states(journal(tmp_path / "out"), "t")
     assert names == ["COMPLETE"]  # the trial that ended counts; no other started
+
+
+def test_two_workers_asking_for_the_last_place_at_once_keep_the_budget():
+    """Both saw one place left and both asked: the later trial gives its place up; a queued one never does."""
+    from segway_gym.rl.tuning import over_budget
+
+    study = optuna.create_study()
+    first, second = study.ask(), study.ask()
+    assert not over_budget(study, first.number, 1) and over_budget(study, second.number, 1)
+    assert not over_budget(study, second.number, 2)
+    study.enqueue_trial({"x": 1.0})
+    queued = study.ask()
+    assert not over_budget(study, queued.number, 1)  # the queue counts in the budget: it is never given up
 
 
 def test_a_requeued_centre_trial_stays_the_centre():

@@ -310,6 +310,26 @@ def budget_left(study, total: int) -> bool:
     return waiting or len(counted) < total
 
 
+OVER_BUDGET = "over_budget"
+"""The user attribute of a trial that a worker asked for in the same moment as another took the study's last
+place: it is told FAIL at once, never trained, and counts nowhere."""
+
+
+def over_budget(study, number: int, total: int) -> bool:
+    """Whether trial ``number``, just asked for, came after the study's ``total`` places were taken: two workers
+    can both see one place left and both ask, and then the later of the two gives its place up. A trial from
+    the queue (a requeued or enqueued configuration) is never given up: the queue counts in the budget."""
+    import optuna
+
+    states = optuna.trial.TrialState
+    counted = study.get_trials(deepcopy=False, states=(states.COMPLETE, states.PRUNED, states.RUNNING,
+                                                       states.WAITING))
+    this = next((t for t in counted if t.number == number), None)
+    if this is not None and "fixed_params" in this.system_attrs:
+        return False
+    return sum(t.number < number for t in counted) >= total
+
+
 def prepare(study_spec: Study) -> None:
     """Open (or create) the study before any worker starts. A new search queues, as trial 0, the configuration
     its space is centred on, so that the study scores it beside what it finds; a new sweep queues its seeds."""
@@ -347,6 +367,10 @@ def work(study_spec: Study, worker: int = 0, say=print) -> str:
             if not budget_left(study, study_spec.trials):
                 return "done"
             trial = study.ask()
+            if over_budget(study, trial.number, study_spec.trials):
+                trial.set_user_attr(OVER_BUDGET, True)
+                study.tell(trial, state=states.FAIL)
+                return "done"
             trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
             try:
                 with Heartbeat(trial):
@@ -390,7 +414,7 @@ def _line(study, total: int, number: int, worker: int, outcome: str) -> str:
         tail = "no finished trial yet"
     trials = study.get_trials(deepcopy=False)
     done = sum(t.state in (states.COMPLETE, states.PRUNED) for t in trials)
-    failed = sum(t.state == states.FAIL for t in trials)  # queued again, so not in the budget
+    failed = sum(t.state == states.FAIL and not t.user_attrs.get(OVER_BUDGET) for t in trials)  # queued again
     failed = f", {failed} failed" if failed else ""
     return f"trial {number} (worker {worker}): {outcome}; {done}/{total} done{failed}; {tail}"
 
