@@ -549,11 +549,15 @@ def test_bad_disturbances_are_refused_naming_them(kwargs, name):
 ROBUST = TWO_WHEEL_DEFAULTS["SegwayPathRobust-v0"]
 
 
-def test_a_robust_batch_of_one_is_the_single_env_across_resets():
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_robust_batch_of_one_is_the_single_env_across_resets(backend):
     """Machines, pushes, lagging motors and every draw: a batch of one and the single env ride the same
     episodes, through autoresets (the batch) and resets (the single env)."""
     horizon = 250
-    env, vec = TwoWheelEnv(**ROBUST), TwoWheelVectorEnv(1, max_episode_steps=horizon, **ROBUST)
+    env, vec = TwoWheelEnv(**ROBUST), TwoWheelVectorEnv(1, max_episode_steps=horizon, backend=backend, **ROBUST)
+    # numba's sine (2 ulp) and fused multiply-adds differ from math's by 1e-16 a step; the upright machine is
+    # unstable, so that grows as exp(sqrt(g/h)·t), some thousand times over an episode of 250 steps.
+    tolerance = 1e-12 if backend == "numpy" else 1e-10
     policy = two_wheel_control.two_wheel_baseline("lqr", ROBUST)
     obs, info = env.reset(seed=5)
     batch_obs, batch_info = vec.reset(seed=5)
@@ -571,12 +575,12 @@ def test_a_robust_batch_of_one_is_the_single_env_across_resets():
         else:
             obs, reward, terminated, _, info = env.step(action)
             steps += 1
-            assert batch_reward[0] == pytest.approx(reward, abs=1e-12) and batch_terminated[0] == terminated
+            assert batch_reward[0] == pytest.approx(reward, abs=tolerance) and batch_terminated[0] == terminated
             assert batch_truncated[0] == (steps == horizon) and not terminated
             for key, value in info.items():
                 assert batch_info[key][0] == pytest.approx(value, abs=1e-9), key
             pushes += info["push_force_x"] != 0.0
-        np.testing.assert_allclose(vec.state[0], env.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(vec.state[0], env.state, rtol=0, atol=tolerance)
         np.testing.assert_allclose(batch_obs[0], obs, rtol=0, atol=1e-6)
     assert len(machines) == 5 and len({m["body_mass"] for m in machines}) == 5
     assert pushes > 0
@@ -645,3 +649,45 @@ def test_a_push_is_drawn_as_an_arrow_over_the_body():
         if terminated or (pushed is not None and unpushed is not None):
             break
     assert (pushed == PUSH).all(axis=-1).sum() > 50 and not (unpushed == PUSH).all(axis=-1).any()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_numpy_and_numba_backends_agree(env_id):
+    """The compiled mechanics are the numpy step's functions with trig's sine: every state, reward, end and
+    info value the same to 1e-12 over 200 steps of wild actions, falls and autoresets included; and a numba
+    batch pickles."""
+    n = 300
+    envs = [TwoWheelVectorEnv(n, max_episode_steps=80, backend=b, **TWO_WHEEL_DEFAULTS[env_id])
+            for b in ("numpy", "numba")]
+    assert [env.backend for env in envs] == ["numpy", "numba"]
+    outputs = [env.reset(seed=5) for env in envs]
+    np.testing.assert_array_equal(outputs[0][0], outputs[1][0])
+    ends = 0
+    for action in np.random.default_rng(11).uniform(-1.5, 1.5, (200, n, 2)):
+        (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = (env.step(action) for env in envs)
+        np.testing.assert_allclose(envs[0].state, envs[1].state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(te1, te2)
+        np.testing.assert_array_equal(tr1, tr2)
+        assert set(i1) == set(i2)
+        for key in i1:
+            if key == PARAMS_INFO:
+                for field in i1[key]:
+                    np.testing.assert_array_equal(i1[key][field], i2[key][field])
+            else:
+                np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
+        ends += (te1 | tr1).sum()
+    assert ends > n
+    clone = pickle.loads(pickle.dumps(envs[1]))
+    action = np.full((n, 2), 0.1)
+    np.testing.assert_array_equal(clone.step(action)[0], envs[1].step(action)[0])
+
+
+def test_the_batch_backend_is_chosen_and_checked():
+    assert TwoWheelVectorEnv(4).backend == "numpy" and TwoWheelVectorEnv(256).backend == "numba"  # "auto"
+    assert gym.make_vec("SegwayPath-v0", num_envs=2, backend="numba").unwrapped.backend == "numba"
+    with pytest.raises(ValueError, match="backend must be one of"):
+        TwoWheelVectorEnv(2, backend="cuda")
+    with pytest.raises(ValueError, match="num_threads"):
+        TwoWheelVectorEnv(2, backend="numba", num_threads=0)

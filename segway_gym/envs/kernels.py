@@ -77,18 +77,18 @@ def inlined(module, names, calls=None):
 
 
 _trig = inlined(trig, ("reduce", "_pick", "sin", "cos"))
-_physics = inlined(physics, ("mass_matrix", "equations_of_motion", "solve_mass_matrix", "accelerations",
+compiled_physics = inlined(physics, ("mass_matrix", "equations_of_motion", "solve_mass_matrix", "accelerations",
                              "state_derivative", "rk4_stages", "integrate", "lag_profile", "integrate_lagged",
                              "kinetic_energy", "potential_energy", "mechanical_energy"))
-_disturbances = inlined(disturbances, ("motor_command",))
+compiled_disturbances = inlined(disturbances, ("motor_command",))
 _reward = inlined(reward_module, ("cost_terms", "total_cost", "reward_from_cost"))
 # The step sequence's actuator, calling the inlined physics: the whole nominal step is then one loop body.
 _step = inlined(step_module, ("held", "lagged", "actuate", "outcome"),
-                {"integrate": _physics["integrate"], "integrate_lagged": _physics["integrate_lagged"],
-                 "motor_command": _disturbances["motor_command"],
-                 "mechanical_energy": _physics["mechanical_energy"], **_reward})
+                {"integrate": compiled_physics["integrate"], "integrate_lagged": compiled_physics["integrate_lagged"],
+                 "motor_command": compiled_disturbances["motor_command"],
+                 "mechanical_energy": compiled_physics["mechanical_energy"], **_reward})
 sin, cos = _trig["sin"], _trig["cos"]
-integrate, mechanical_energy = _physics["integrate"], _physics["mechanical_energy"]
+integrate, mechanical_energy = compiled_physics["integrate"], compiled_physics["mechanical_energy"]
 actuate, held, lagged = _step["actuate"], _step["held"], _step["lagged"]
 outcome = _step["outcome"]
 in_bounds = step_module.in_bounds

@@ -104,9 +104,13 @@ class PathModel:
         wavelengths = low + (high - low) * uniforms[:, SINES:2 * SINES]
         phases = 2.0 * math.pi * uniforms[:, 2 * SINES:3 * SINES]
         s = self.path_spacing * np.arange(self.points(duration))
-        angles = 2.0 * math.pi * s[None, :, None] / wavelengths[:, None, :] + phases[:, None, :]
-        curvature = self.max_curvature * (np.sin(angles) * weights[:, None, :]).sum(axis=2) / weights.sum(
-            axis=1, keepdims=True)
+        # The weighted sines summed one by one, in the order a reduction over them adds: the same numbers as
+        # numpy's sum over a (count, points, sines) array, at two thirds of its time.
+        waves = weights[:, 0:1] * np.sin(2.0 * math.pi * s[None, :] / wavelengths[:, 0:1] + phases[:, 0:1])
+        for k in range(1, SINES):
+            waves += weights[:, k:k + 1] * np.sin(2.0 * math.pi * s[None, :] / wavelengths[:, k:k + 1]
+                                                  + phases[:, k:k + 1])
+        curvature = self.max_curvature * waves / weights.sum(axis=1, keepdims=True)
         # The heading by the trapezoid rule, the points along each chord at its middle heading: exact for
         # piecewise-constant curvature, and within spacing² of the curve otherwise.
         heading = np.zeros_like(curvature)
@@ -172,18 +176,28 @@ def errors(paths: np.ndarray, index: np.ndarray, x, y, heading, model: PathModel
     return cross_track, wrap_angle(heading - path_heading), index * model.path_spacing + along, ahead
 
 
-def follow(path: np.ndarray, index: int, x: float, y: float, heading: float, window: tuple[int, int],
-           model: PathModel):
-    """One env's :func:`nearest` and :func:`errors` on its path (points, 3) with Python floats, for the single
-    env: ``(index, cross_track, heading_error, progress, ahead)``, ``ahead`` a list of (forward, left) pairs.
-    The same search and the same :func:`in_frame` as the batch's, without numpy's per-call cost on one env."""
-    low, high = max(index + window[0], 0), min(index + window[1], len(path))
-    window = path[low:high]
-    dx, dy = window[:, 0] - x, window[:, 1] - y
-    index = low + int(np.argmin(dx * dx + dy * dy))
-    px, py, path_heading = path[index].tolist()
-    along, cross_track = in_frame(x - px, y - py, path_heading, math.cos, math.sin)
-    ahead = []
-    for point in path[np.minimum(index + model.lookahead_steps, len(path) - 1), :2].tolist():
-        ahead += in_frame(point[0] - x, point[1] - y, heading, math.cos, math.sin)
-    return index, cross_track, wrap_angle(heading - path_heading), index * model.path_spacing + along, ahead
+def follow_into(path, index, x, y, heading, low, high, lookahead_steps, path_spacing, ahead, cos=math.cos,
+                sin=math.sin):
+    """One env's :func:`nearest` and :func:`errors` in plain loops: the path point nearest to (x, y) among
+    ``index + low`` to ``index + high - 1`` (clipped to the path), and the errors there: ``(index, cross_track,
+    heading_error, progress)``, the lookahead points' (forward, left) pairs written into ``ahead``.
+
+    ``path``: (points, 3) rows of x, y, heading (an array, or a list of lists); ``lookahead_steps``: the
+    lookahead distances in points (:attr:`PathModel.lookahead_steps`). The single env calls it with ``math``'s
+    cos and sin, and numba compiles it for the batch (:mod:`segway_gym.envs.two_wheel_kernels`): the same search
+    as :func:`nearest` (the first of equal distances, as numpy's argmin) and the same :func:`in_frame`.
+    """
+    points = len(path)
+    first, last = max(index + low, 0), min(index + high, points)
+    index, best = first, math.inf
+    for j in range(first, last):
+        dx, dy = path[j][0] - x, path[j][1] - y
+        distance = dx * dx + dy * dy
+        if distance < best:
+            index, best = j, distance
+    point = path[index]
+    along, cross_track = in_frame(x - point[0], y - point[1], point[2], cos, sin)
+    for k in range(len(lookahead_steps)):
+        ahead_point = path[min(index + lookahead_steps[k], points - 1)]
+        ahead[2 * k], ahead[2 * k + 1] = in_frame(ahead_point[0] - x, ahead_point[1] - y, heading, cos, sin)
+    return index, cross_track, wrap_angle(heading - point[2]), index * path_spacing + along

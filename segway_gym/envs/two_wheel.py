@@ -230,6 +230,7 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         self._path: np.ndarray | None = None  # (points, 3)
         self._index = 0  # the nearest path point
         self._window = task.path.window(task.dt)  # where the next one is searched, about it
+        self._lookahead_steps = tuple(task.path.lookahead_steps.tolist())
         self._progress = 0.0
         self._elapsed_steps = 0
         self._warned_divergence = False
@@ -352,8 +353,10 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._riding:
             return (state[4] - self._references[0], state[5] - self._references[1], 0.0, 0.0), ()
         try:
-            self._index, cross, heading, self._progress, ahead = paths.follow(
-                self._path, self._index, *state[:3], self._window, self.task.path)
+            model = self.task.path
+            ahead = [0.0] * (2 * len(model.lookahead))
+            self._index, cross, heading, self._progress = paths.follow_into(
+                self._path, self._index, *state[:3], *self._window, self._lookahead_steps, model.path_spacing, ahead)
         except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: the batch's NaN errors
             with np.errstate(all="ignore"):
                 cross, heading, progress, ahead = paths.errors(self._path[None], np.array([self._index]),

@@ -24,10 +24,17 @@ from segway_gym.envs.task import (
 )
 from segway_gym.envs.two_wheel_step import actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel_task import TwoWheelTask, is_terminal
+from segway_gym.envs.vector import compute_backend
 from segway_gym.sim import two_wheel
 from segway_gym.sim.disturbances import push_at
 from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS, TwoWheelParamsTuple
 from segway_gym.sim.validation import integer
+
+
+def _kernels():
+    from segway_gym.envs import two_wheel_kernels  # imported on use: numba is optional, and a module does not pickle
+
+    return two_wheel_kernels
 
 
 class TwoWheelVectorEnv(VectorEnv):
@@ -39,6 +46,16 @@ class TwoWheelVectorEnv(VectorEnv):
     the batch; envs that end restart on the next step (``AutoresetMode.NEXT_STEP``,
     their action then ignored), with new draws. ``info`` is a dict of arrays
     with the single env's keys.
+
+    * ``backend``: ``"numpy"`` steps the motors and the mechanics on arrays;
+      ``"numba"`` runs the same functions compiled, in parallel over the cores
+      (:mod:`segway_gym.envs.two_wheel_kernels`, needs ``segway-gym[fast]``);
+      ``"auto"`` (default) takes numba when it is installed and ``num_envs >= 256``.
+      The task's errors, the reward and the observation are numpy's in both.
+      Both give the same numbers, to 1e-12 (numba's sine is
+      :mod:`segway_gym.sim.trig`'s, within 2 ulp of numpy's).
+    * ``num_threads``: the numba backend's threads, ``"auto"`` (default: chosen
+      step by step from measured times, :mod:`segway_gym.envs.threads`) or a fixed count.
 
     >>> import gymnasium as gym
     >>> import numpy as np
@@ -55,11 +72,13 @@ class TwoWheelVectorEnv(VectorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
-                 render_mode: str | None = None, **task_kwargs: Any):
+                 render_mode: str | None = None, backend: str = "auto", num_threads: int | str = "auto",
+                 **task_kwargs: Any):
         self.num_envs = integer("num_envs", num_envs)
         self.max_episode_steps = integer("max_episode_steps", max_episode_steps)
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.task = task = TwoWheelTask.from_kwargs(**task_kwargs)
+        self.backend, self._threads = compute_backend(backend, num_threads, self.num_envs)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
         self.single_observation_space = task.observation_space()
@@ -70,6 +89,7 @@ class TwoWheelVectorEnv(VectorEnv):
         n = self.num_envs
         self._machines = task.machine_array(n)  # (len(TWO_WHEEL_FIELDS), n): each env's machine of its episode
         self._machine_rows = task.machine.rows
+        self._nominal_column = self._machines[:, :1].copy()  # the numba kernel's one machine for all
         self._machine = two_wheel.model(task.params)  # arrays per env once param_ranges draws the machines
         self._max_torque = task.params.max_torque
         self._state: np.ndarray | None = None  # (7, n)
@@ -92,6 +112,7 @@ class TwoWheelVectorEnv(VectorEnv):
         self._scored = np.zeros((2, n))  # the commands each step is scored against
         self._index = np.zeros(n, dtype=np.int64)  # each env's nearest path point (-1: a new episode's, unknown)
         self._window = task.path.window(task.dt)
+        self._lookahead_steps = task.path.lookahead_steps
         self._prev_done = np.zeros(n, dtype=bool)
         self._warned_divergence = False
         self._renderer = None
@@ -194,19 +215,28 @@ class TwoWheelVectorEnv(VectorEnv):
             if ended.any():  # drawn now, put in place once this step's push has acted
                 next_pushes = ended, task.pushes.floor_schedule(self.np_random, end[ended], task.dt)
         commanded = history[task.action_delay]
-        push = (self._force[0], self._force[1]) if task.pushes.enabled else (0.0, 0.0)  # no array work without
-        with np.errstate(all="ignore"):
-            moved, left, right = actuate(tuple(self._state), self._torques[0], self._torques[1], commanded[0],
-                                         commanded[1], self._max_torque, self._torque_noise[:, 0],
-                                         self._torque_noise[:, 1], task.torque_noise, *push,
-                                         task.motor_time_constant, task.dt, task.substeps, self._machine, np.sin,
-                                         np.cos, np.minimum, np.maximum)
+        if self._threads is not None:
+            self._threads.begin()
+            with self._threads.timed():  # in place; the same step as the numpy branch's, compiled
+                _kernels().mechanics(self._state, self._torques, commanded,
+                                     self._machines if task.machine.enabled else self._nominal_column,
+                                     self._torque_noise, task.torque_noise,
+                                     self._force if task.pushes.enabled else None, task.motor_time_constant,
+                                     task.dt, task.substeps)
+        else:
+            push = (self._force[0], self._force[1]) if task.pushes.enabled else (0.0, 0.0)  # no array work without
+            with np.errstate(all="ignore"):
+                moved, left, right = actuate(tuple(self._state), self._torques[0], self._torques[1], commanded[0],
+                                             commanded[1], self._max_torque, self._torque_noise[:, 0],
+                                             self._torque_noise[:, 1], task.torque_noise, *push,
+                                             task.motor_time_constant, task.dt, task.substeps, self._machine,
+                                             np.sin, np.cos, np.minimum, np.maximum)
+            self._state[:] = moved
+            self._torques[0], self._torques[1] = left, right
         if next_pushes is not None:
             ended, values = next_pushes
             for array, value in zip(self._push, values, strict=True):
                 array[ended] = value
-        self._state[:] = moved
-        self._torques[0], self._torques[1] = left, right
         self._steps += 1
         if self._riding:
             self._scored[:] = self._references
@@ -216,6 +246,8 @@ class TwoWheelVectorEnv(VectorEnv):
             self._begin_episodes(index, None)
             a[:, index] = 0.0
         obs, reward, terminated, info = self._observe(a)
+        if self._threads is not None:
+            self._threads.end()  # learns from the compiled passes' time: the mechanics and the path search
         truncated = self._steps >= self.max_episode_steps
         if index is not None:
             reward[index] = 0.0
@@ -235,6 +267,12 @@ class TwoWheelVectorEnv(VectorEnv):
             if self._riding:
                 errors = (state[4] - self._scored[0], state[5] - self._scored[1], np.zeros(n), np.zeros(n))
                 shown = self._references.T
+            elif self._threads is not None:
+                cross, heading, progress = np.empty(n), np.empty(n), np.empty(n)
+                ahead = np.empty((n, 2 * len(task.path.lookahead)))
+                with self._threads.timed():
+                    _kernels().follow(self._path, self._index, self._state, *self._window, self._lookahead_steps,
+                                      task.path.path_spacing, cross, heading, progress, ahead)
             else:
                 new = self._index < 0
                 if new.any():  # new episodes: the nearest point of the whole path
@@ -243,6 +281,7 @@ class TwoWheelVectorEnv(VectorEnv):
                 self._index = paths.nearest(self._path, self._index, state[0], state[1], self._window)
                 cross, heading, progress, ahead = paths.errors(self._path, self._index, state[0], state[1], state[2],
                                                                task.path)
+            if not self._riding:
                 errors = (state[4] - task.path.path_speed, np.zeros(n), cross, heading)
                 shown = np.column_stack([cross, heading, ahead])
             earned = outcome(state, *errors, a[0], a[1], task.weights, self._machine, np.cos, np.fmin)

@@ -49,6 +49,21 @@ def _resolve_backend(backend: str, num_envs: int) -> str:
     return "numba" if backend == "numba" or num_envs >= AUTO_NUMBA_MIN_ENVS else "numpy"
 
 
+def compute_backend(backend: str, num_threads: int | str, num_envs: int):
+    """``(backend, thread chooser)`` of a batch from its ``backend`` and ``num_threads`` arguments (validated):
+    "numpy" or "numba", and a :class:`~segway_gym.envs.threads.ThreadChooser` for numba (None for numpy)."""
+    resolved = _resolve_backend(backend, num_envs)
+    if num_threads != "auto":
+        if isinstance(num_threads, str):
+            raise ValueError(f"num_threads must be 'auto' or a positive integer, got {num_threads!r}")
+        num_threads = integer("num_threads", num_threads)
+    if resolved == "numpy":
+        return resolved, None
+    from segway_gym.envs.threads import ThreadChooser
+
+    return resolved, ThreadChooser(num_threads)
+
+
 def _kernels():
     from segway_gym.envs import kernels  # imported on use: a module attribute would not pickle
 
@@ -121,16 +136,7 @@ class SegwayVectorEnv(VectorEnv):
         self.single_action_space = self.task.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.backend = _resolve_backend(backend, self.num_envs)
-        if num_threads != "auto":
-            if isinstance(num_threads, str):
-                raise ValueError(f"num_threads must be 'auto' or a positive integer, got {num_threads!r}")
-            num_threads = integer("num_threads", num_threads)
-        self._threads = None
-        if self.backend == "numba":
-            from segway_gym.envs.threads import ThreadChooser
-
-            self._threads = ThreadChooser(num_threads)
+        self.backend, self._threads = compute_backend(backend, num_threads, self.num_envs)
         # A diverging state overflows quietly in numba; numpy's warnings are silenced to match, and the
         # divergence warning says it once.
         self._quiet = partial(np.errstate, over="ignore", invalid="ignore") if self.backend == "numpy" else nullcontext

@@ -238,10 +238,12 @@ def integrate_lagged(state, left_torque, right_torque, left_command, right_comma
     """
     h = dt / substeps
     for _ in range(substeps):
-        left = physics.lag_profile(left_torque, left_command, time_constant, h)
-        right = physics.lag_profile(right_torque, right_command, time_constant, h)
-        state = rk4_stages(state, *left, *right, h, machine, sin, cos, push_x, push_y)
-        left_torque, right_torque = left[2], right[2]
+        # Unpacked by name, not with *: numba's inliner (the compiled batch) refuses star-arguments.
+        left_start, left_mid, left_end = physics.lag_profile(left_torque, left_command, time_constant, h)
+        right_start, right_mid, right_end = physics.lag_profile(right_torque, right_command, time_constant, h)
+        state = rk4_stages(state, left_start, left_mid, left_end, right_start, right_mid, right_end, h, machine, sin,
+                           cos, push_x, push_y)
+        left_torque, right_torque = left_end, right_end
     return state, left_torque, right_torque
 
 
