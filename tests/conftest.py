@@ -14,6 +14,7 @@ from pathlib import Path
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import settings  # noqa: E402
 
@@ -121,3 +122,23 @@ def compile_c_library(source: Path):
     subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
                     "-o", str(library), str(source), "-lm"], check=True, capture_output=True)
     return ctypes.CDLL(str(library))
+
+
+def step_backends_alike(envs, action) -> np.ndarray:
+    """Step a numpy batch and a numba batch (``envs``) with one ``action`` and check they agree: states and
+    rewards to 1e-12, observations to float32's rounding, the same ends, every info key (drawn machines
+    exactly). Returns the envs that ended."""
+    (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = (env.step(action) for env in envs)
+    np.testing.assert_allclose(envs[0].state, envs[1].state, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(te1, te2)
+    np.testing.assert_array_equal(tr1, tr2)
+    assert set(i1) == set(i2)
+    for key in i1:
+        if key == "params":
+            for field in i1[key]:
+                np.testing.assert_array_equal(i1[key][field], i2[key][field])
+        else:
+            np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
+    return te1 | tr1

@@ -5,6 +5,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import step_backends_alike
 
 from segway_gym import ROBUST_DEFAULTS, SegwayEnv, SegwayParams, SegwayVectorEnv
 from segway_gym.control.controllers import lqr
@@ -286,18 +287,7 @@ def test_numpy_and_numba_backends_agree_with_every_model_on():
     outputs = [env.reset(seed=5) for env in envs]
     np.testing.assert_array_equal(outputs[0][0], outputs[1][0])
     for action in actions:
-        (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = (env.step(action) for env in envs)
-        np.testing.assert_allclose(envs[0].state, envs[1].state, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-9)
-        np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(te1, te2)
-        np.testing.assert_array_equal(tr1, tr2)
-        for key in i1:
-            if key == "params":
-                for field in i1[key]:
-                    np.testing.assert_array_equal(i1[key][field], i2[key][field])
-            else:
-                np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
+        step_backends_alike(envs, action)
 
 
 def test_the_robust_env_is_registered_with_its_documented_defaults():

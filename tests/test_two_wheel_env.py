@@ -8,6 +8,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import step_backends_alike
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -664,20 +665,7 @@ def test_numpy_and_numba_backends_agree(env_id):
     np.testing.assert_array_equal(outputs[0][0], outputs[1][0])
     ends = 0
     for action in np.random.default_rng(11).uniform(-1.5, 1.5, (200, n, 2)):
-        (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = (env.step(action) for env in envs)
-        np.testing.assert_allclose(envs[0].state, envs[1].state, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-9)
-        np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(te1, te2)
-        np.testing.assert_array_equal(tr1, tr2)
-        assert set(i1) == set(i2)
-        for key in i1:
-            if key == PARAMS_INFO:
-                for field in i1[key]:
-                    np.testing.assert_array_equal(i1[key][field], i2[key][field])
-            else:
-                np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
-        ends += (te1 | tr1).sum()
+        ends += step_backends_alike(envs, action).sum()
     assert ends > n
     clone = pickle.loads(pickle.dumps(envs[1]))
     action = np.full((n, 2), 0.1)
