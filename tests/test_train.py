@@ -121,12 +121,16 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
     stdout, stderr = process.communicate(timeout=120)
     assert process.returncode == 0, stderr
     assert "stopped by signal" in stdout
-    checkpoints = list((out / "checkpoints").glob("*_steps.zip"))
-    assert checkpoints and not list((out / "checkpoints").glob(".*.tmp"))
+    assert not list((out / "checkpoints").glob(".*.tmp"))
     from stable_baselines3 import PPO
 
-    model = PPO.load(checkpoints[0], device="cpu")
-    assert model.num_timesteps > 0
+    from segway_gym.rl import runs
+
+    # The newest: the run also keeps the checkpoint it wrote at step 0 (a glob's first file was that one, at
+    # times, which made this test fail now and then on CI).
+    (steps, newest), *_ = runs.checkpoints(out)
+    model = PPO.load(newest, device="cpu")
+    assert steps > 0 and model.num_timesteps == steps
 
 
 @pytest.mark.parametrize(
