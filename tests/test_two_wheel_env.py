@@ -548,6 +548,8 @@ def test_bad_disturbances_are_refused_naming_them(kwargs, name):
 # The robust models: SegwayPathRobust-v0 -------------------------------------------------------------
 
 ROBUST = TWO_WHEEL_DEFAULTS["SegwayPathRobust-v0"]
+MISMATCHED = {**ROBUST, "param_ranges": {**ROBUST["param_ranges"], "wheel_radius_difference": [-0.004, 0.004]}}
+"""The robust machines with a left/right tyre mismatch drawn as well."""
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
@@ -626,7 +628,12 @@ def test_the_robust_machines_pushes_and_motors_are_what_the_arguments_say():
                                               ({"motor_time_constant": -0.1}, "motor_time_constant"),
                                               ({"push_rate": -1}, "push_rate"),
                                               ({"push_force": [100, 50]}, "push_force"),
-                                              ({"push_duration": 0}, "push_duration")])
+                                              ({"push_duration": 0}, "push_duration"),
+                                              ({"param_ranges": {"wheel_radius_difference": [-0.1, 0.0]}},
+                                               r"param_ranges\['wheel_radius_difference'\]"),
+                                              ({"param_ranges": {"wheel_radius": [0.01, 0.02],
+                                                                 "wheel_radius_difference": [0.0, 0.03]}},
+                                               "smallest wheel_radius")])
 def test_bad_robust_arguments_are_refused_naming_them(kwargs, name):
     with pytest.raises(ValueError, match=name):
         TwoWheelEnv(goal="path", **kwargs)
@@ -679,3 +686,33 @@ def test_the_batch_backend_is_chosen_and_checked():
         TwoWheelVectorEnv(2, backend="cuda")
     with pytest.raises(ValueError, match="num_threads"):
         TwoWheelVectorEnv(2, backend="numba", num_threads=0)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_tyre_mismatch_is_drawn_per_episode_and_the_batch_is_each_machine(backend):
+    """param_ranges draws each episode's tyre difference; a batch of mismatched machines, on either backend,
+    steps each env as the single env on its own machine does (the random draws other than the machines off)."""
+    n = 6
+    quiet = {**MISMATCHED, "torque_noise": 0.0, "obs_noise": [0.0] * 4, "tilt_bias": 0.0, "push_rate": 0.0}
+    vec = TwoWheelVectorEnv(n, backend=backend, **quiet)
+    obs, info = vec.reset(seed=4)
+    differences = info[PARAMS_INFO]["wheel_radius_difference"]
+    assert np.all(np.abs(differences) <= 0.004) and len(set(differences.tolist())) == n
+    singles = []
+    for i in range(n):
+        single = TwoWheelEnv(**{**quiet, "param_ranges": None},
+                             params={field: float(values[i]) for field, values in vec.machines.items()})
+        single.reset(seed=0)
+        _copy_episode(vec, i, single)
+        singles.append(single)
+    policy = two_wheel_control.two_wheel_baseline("lqr", quiet)
+    going = np.ones(n, dtype=bool)
+    for _ in range(100):
+        action = np.array([policy(row) for row in obs])
+        obs, _, terminated, _, _ = vec.step(action)
+        for i in np.flatnonzero(going):
+            single_terminated = singles[i].step(action[i])[2]
+            np.testing.assert_allclose(vec.state[i], singles[i].state, rtol=0, atol=1e-10)
+            assert single_terminated == terminated[i]
+        going &= ~terminated  # the batch restarts an env that ended; the single env stops there
+    assert going.all() and np.ptp(vec.state[:, 2]) > 1e-4  # LQR kept them up; their paths turned them apart

@@ -44,7 +44,9 @@ def linearization(params: two_wheel.TwoWheelParams) -> tuple[np.ndarray, np.ndar
 
     The (φ, v, φ̇) block is the planar :func:`~segway_gym.sim.physics.linearization` of
     :meth:`~segway_gym.sim.two_wheel.TwoWheelParams.planar`, whose torque is the sum of the two; the yaw row
-    is the difference's moment over the upright yaw inertia."""
+    is the difference's moment over the upright yaw inertia. A tyre mismatch (``wheel_radius_difference``) is
+    left out of the design: its couplings are of the order of the camber δ/d, which the feedback absorbs."""
+    params = params.replace(wheel_radius_difference=0.0)
     a_planar, b_planar = physics.linearization(params.planar())
     rows = [1, 2, 3]  # phi, x_dot, phi_dot of the planar state (x, phi, x_dot, phi_dot)
     order = [0, 1, 3]  # ... at these places of (pitch, speed, yaw_rate, pitch_rate)

@@ -60,13 +60,17 @@ SOURCES_DIGEST = hashlib.sha256(b"".join(
 """A digest of the modules the kernel compiles in; part of its cache key (:mod:`segway_gym.envs.kernels`)."""
 
 
+assert len(two_wheel.TWO_WHEEL_FIELDS) == 13, "machine_at reads the machine's fields one by one"
+
+
 @register_jitable
 def machine_at(machines, i):
-    """Env i's ``two_wheel.TwoWheelModel`` and motor limit (N·m) from the (12, N) machines (rows in
+    """Env i's ``two_wheel.TwoWheelModel`` and motor limit (N·m) from the (13, N) machines (rows in
     TwoWheelParams' field order)."""
     params = two_wheel.TwoWheelParamsTuple(machines[0, i], machines[1, i], machines[2, i], machines[3, i],
                                            machines[4, i], machines[5, i], machines[6, i], machines[7, i],
-                                           machines[8, i], machines[9, i], machines[10, i], machines[11, i])
+                                           machines[8, i], machines[9, i], machines[10, i], machines[11, i],
+                                           machines[12, i])
     return two_wheel.model(params), params.max_torque
 
 
@@ -78,8 +82,8 @@ def _kernel(digest: str):
         """Every env's :func:`~segway_gym.envs.two_wheel_step.actuate`, in place: ``state`` (7, N) moves over
         ``dt``, ``torques`` (2, N) receives each wheel's applied torque (N·m; the lagging motors' state).
 
-        ``commanded`` (2, N): the actions the motors obey (``action_delay`` steps old). ``machines`` (12, N)
-        gives each env its machine, or (12, 1) one for all (the machine's coefficients are computed in the
+        ``commanded`` (2, N): the actions the motors obey (``action_delay`` steps old). ``machines`` (13, N)
+        gives each env its machine, or (13, 1) one for all (the machine's coefficients are computed in the
         loop: a nested named tuple cannot be handed to a parallel loop). ``noise`` (N, 2): standard normal
         draws, times ``torque_noise`` (N·m) on each wheel's command. ``force`` (2, N): each env's push (N,
         floor axes), or None. ``time_constant`` (s): the motors' lag, 0 for none.

@@ -184,6 +184,13 @@ class TwoWheelTask:
         lag = ActuatorModel(motor_time_constant=self.motor_time_constant).motor_time_constant
         set_(self, "motor_time_constant", lag)
         set_(self, "param_ranges", TwoWheelRandomization(self.param_ranges).param_ranges)
+        ranges = {name: (low, high) for name, low, high in self.param_ranges}
+        nominal = self.params
+        difference = ranges.get("wheel_radius_difference", (nominal.wheel_radius_difference,) * 2)
+        smallest = ranges.get("wheel_radius", (nominal.wheel_radius,))[0]
+        if max(abs(difference[0]), abs(difference[1])) >= smallest:  # every drawn machine must be one
+            raise ValueError(f"param_ranges['wheel_radius_difference'] must stay less than the smallest "
+                             f"wheel_radius ({smallest} m) in size, got {list(difference)}")
         pushes = PushModel(self.push_rate, self.push_force, self.push_duration)
         set_(self, "push_rate", pushes.push_rate)
         set_(self, "push_force", pushes.push_force)

@@ -27,7 +27,7 @@ from typing import ClassVar
 import numpy as np
 
 from segway_gym.sim.params import PARAM_FIELDS, PARAM_LIMITS, SegwayParams
-from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS
+from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS, TwoWheelParams
 from segway_gym.sim.validation import integer, interval, non_negative, numbers, positive
 
 
@@ -44,11 +44,12 @@ class MachineRandomization:
 
     param_ranges: tuple[tuple[str, float, float], ...] = ()
     """``{field: [low, high]}`` (or (field, low, high) triples), in the field's unit; each range inside
-    :data:`~segway_gym.sim.params.PARAM_LIMITS`."""
+    :data:`~segway_gym.sim.params.PARAM_LIMITS` (or the field's own limits, ``MachineParams.limits``)."""
 
     fields: ClassVar[tuple[str, ...]] = PARAM_FIELDS
     """The machine's fields that may be drawn, in the order they are drawn."""
     machine_class: ClassVar[str] = "SegwayParams"
+    params_class: ClassVar[type] = SegwayParams
 
     def __post_init__(self) -> None:
         ranges = self.param_ranges
@@ -66,7 +67,7 @@ class MachineRandomization:
                 raise ValueError(f"param_ranges must map {self.machine_class} fields ({', '.join(self.fields)}) "
                                  f"to [low, high], got {item!r}")
             name = item[0]
-            checked[name] = interval(f"param_ranges[{name!r}]", item[1:], *PARAM_LIMITS)
+            checked[name] = interval(f"param_ranges[{name!r}]", item[1:], *self.params_class.limits(name))
         # Field order, so that the draws do not depend on how the mapping was written.
         _set(self, "param_ranges", tuple((name, *checked[name]) for name in self.fields if name in checked))
 
@@ -105,6 +106,7 @@ class TwoWheelRandomization(MachineRandomization):
 
     fields: ClassVar[tuple[str, ...]] = TWO_WHEEL_FIELDS
     machine_class: ClassVar[str] = "TwoWheelParams"
+    params_class: ClassVar[type] = TwoWheelParams
 
 
 @dataclass(frozen=True)

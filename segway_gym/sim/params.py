@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 from segway_gym.sim.validation import number
 
@@ -18,16 +18,26 @@ overflow the float arithmetic within a step (a 1e300 N·m motor, say)."""
 
 
 class MachineParams:
-    """What every machine's parameter dataclass shares: each field a number in :data:`PARAM_LIMITS` (ValueError
-    naming the class and the field otherwise), ``replace`` validated alike, ``as_dict``."""
+    """What every machine's parameter dataclass shares: each field a number in :data:`PARAM_LIMITS` or in its
+    own :attr:`FIELD_LIMITS` (ValueError naming the class and the field otherwise), ``replace`` validated
+    alike, ``as_dict``."""
 
     __slots__ = ()
+
+    FIELD_LIMITS: ClassVar[dict[str, tuple[float, float]]] = {}
+    """Fields whose range is not :data:`PARAM_LIMITS` (a signed one), {name: (low, high)}."""
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             # Plain floats, so the physics never sees numpy scalars or ints.
-            value = number(f"{type(self).__name__}.{field.name}", getattr(self, field.name), *PARAM_LIMITS)
+            value = number(f"{type(self).__name__}.{field.name}", getattr(self, field.name),
+                           *self.limits(field.name))
             object.__setattr__(self, field.name, value)
+
+    @classmethod
+    def limits(cls, name: str) -> tuple[float, float]:
+        """The range of field ``name`` (its SI unit): :data:`PARAM_LIMITS` unless :attr:`FIELD_LIMITS` says."""
+        return cls.FIELD_LIMITS.get(name, PARAM_LIMITS)
 
     def replace(self, **changes: float):
         """A copy with some fields changed (validated like the constructor)."""

@@ -32,6 +32,12 @@ yaw rate the (v, φ) rows are the planar model's eq. 1.28 for a wheel that is
 both wheels together (:meth:`TwoWheelParams.planar`); the code computes them
 with the planar functions, and adds only what turning brings.
 
+Tyres of different radii (``wheel_radius_difference`` δ = R_L − R_R) tilt the
+axle by the camber α = atan(δ/d); that geometry is modelled exactly and couples
+all three speeds (m_vψ, m_ψφ ≠ 0, each wheel with its own radius, gravity's
+lever h·cos α): ``docs/physics.md``, "A left/right tyre mismatch". With δ = 0
+every added term is exactly zero and the equations above hold bit for bit.
+
 Like the planar physics, every function takes the math functions (``sin``,
 ``cos``) it uses, so the same formula serves Python floats and numpy arrays.
 """
@@ -41,7 +47,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 from segway_gym.sim import physics
 from segway_gym.sim.params import MachineParams, ParamsTuple, SegwayParams
@@ -93,10 +99,23 @@ class TwoWheelParams(MachineParams):
     """g, m/s²."""
     max_torque: float = 100.0
     """N·m: each motor's limit; an action of ±1 applies it (two of them make the planar model's 200)."""
+    wheel_radius_difference: float = 0.0
+    """δ, m: the left tyre's rolling radius less the right's, R_L = R + δ/2 and R_R = R − δ/2 (a tyre's
+    pressure or wear); the axle then rolls tilted by the camber atan(δ/d), and equal torques turn the machine.
+    In [−0.05, 0.05] m and less than R in size; 0 (default) is the symmetric machine."""
+
+    FIELD_LIMITS: ClassVar[dict[str, tuple[float, float]]] = {"wheel_radius_difference": (-0.05, 0.05)}
+
+    def __post_init__(self) -> None:
+        MachineParams.__post_init__(self)  # not super(): a slots dataclass's class is rebuilt
+        if abs(self.wheel_radius_difference) >= self.wheel_radius:
+            raise ValueError(f"TwoWheelParams.wheel_radius_difference must be less than wheel_radius "
+                             f"({self.wheel_radius}) in size, got {self.wheel_radius_difference}")
 
     def planar(self) -> SegwayParams:
         """The planar machine that this one is when it does not turn: one wheel of both wheels' mass and axle
-        inertia, a body of length 2h with the pitch inertia, one motor of both motors' limit."""
+        inertia, a body of length 2h with the pitch inertia, one motor of both motors' limit. A machine whose
+        tyres differ has no planar twin (equal torques turn it); this is the one with the mean radius."""
         return SegwayParams(*planar_fields(self))
 
 
@@ -118,56 +137,99 @@ one machine per env of a batch (what :func:`model` takes for machines drawn from
 
 
 class TwoWheelModel(NamedTuple):
-    """The coefficients of M and f that depend on the machine alone, computed once per machine."""
+    """The coefficients of M and f that depend on the machine alone, computed once per machine. With equal tyres
+    (δ = 0) every ``*_excess``, ``camber_sine`` and ``speed_yaw_inertia`` is exactly 0, and the equations are
+    bit for bit those of the symmetric machine."""
 
-    sagittal: physics.Model  # the planar model of :meth:`TwoWheelParams.planar`: the (v, φ) rows
-    yaw_upright: float  # m_ψψ at φ = 0: m_w·d²/2 + 2·J_d + J_a·d²/(2R²) + I_yaw
-    yaw_tilt: float  # m_b·h² + I_roll − I_yaw: how m_ψψ grows with sin²φ
-    half_track_over_radius: float  # d/(2R): yaw torque per unit of torque difference
+    sagittal: physics.Model  # the (v, φ) rows: the planar model of the mean machine, m_vv and gravity for δ
+    yaw_upright: float  # m_ψψ at φ = 0: s²·m_φφ + c²·(m_w·d²/2 + 2·J_d + J_a·d²/4·(1/R_L² + 1/R_R²) + I_yaw)
+    yaw_tilt: float  # c²·(m_b·h² + I_roll − I_yaw): how m_ψψ grows with sin²φ
+    half_track_over_radius: float  # d/(2R): yaw torque per unit of torque difference on equal tyres
+    camber_sine: float  # s = sin α, α = atan(δ/d) the axle's tilt (the left side up for δ > 0)
+    speed_yaw_inertia: float  # J_a·c·d/2·(1/R_R² − 1/R_L²): m_vψ at φ = ±π/2
+    left_inverse_radius_excess: float  # 1/R_L − 1/R
+    right_inverse_radius_excess: float  # 1/R_R − 1/R
+    left_yaw_lever_excess: float  # c·d/(2R_L) + s − d/(2R): θ̇_L = v/R_L − (d/(2R) + this)·ψ̇
+    right_yaw_lever_excess: float  # c·d/(2R_R) − s − d/(2R): θ̇_R = v/R_R + (d/(2R) + this)·ψ̇
 
 
 def model(params) -> TwoWheelModel:
     """The :class:`TwoWheelModel` of ``params``: a TwoWheelParams, or a :data:`TwoWheelParamsTuple` of arrays
-    (one machine per env)."""
+    (one machine per env). Arithmetic only (the camber's cosine as 1/√(1 + tan²)), so arrays work as floats."""
     p = params
     half_track = 0.5 * p.track_width
-    yaw_upright = (2.0 * p.wheel_mass * half_track * half_track + 2.0 * p.wheel_diameter_inertia
-                   + 2.0 * p.wheel_inertia * half_track * half_track / (p.wheel_radius * p.wheel_radius)
-                   + p.body_yaw_inertia)
-    yaw_tilt = p.body_mass * p.body_height * p.body_height + p.body_roll_inertia - p.body_yaw_inertia
-    return TwoWheelModel(physics.model(planar_fields(p)), yaw_upright, yaw_tilt, half_track / p.wheel_radius)
+    radius = p.wheel_radius
+    left_radius = radius + 0.5 * p.wheel_radius_difference
+    right_radius = radius - 0.5 * p.wheel_radius_difference
+    tangent = p.wheel_radius_difference / p.track_width
+    cosine = (1.0 + tangent * tangent) ** -0.5  # exactly 1 for δ = 0
+    sine = tangent * cosine
+    nominal_square = 1.0 / (radius * radius)
+    left_square, right_square = 1.0 / (left_radius * left_radius), 1.0 / (right_radius * right_radius)
+    # Written as the symmetric machine's terms plus what the difference adds, which is exactly 0 for δ = 0.
+    inertia_excess = p.wheel_inertia * (left_square + right_square - 2.0 * nominal_square)
+    planar = physics.model(planar_fields(p))
+    sagittal = physics.Model(planar.m_xx + inertia_excess, planar.m_phiphi, planar.coupling,
+                             planar.gravity_moment * cosine, planar.inverse_radius, planar.half_length)
+    spin_yaw = (2.0 * p.wheel_mass * half_track * half_track + 2.0 * p.wheel_diameter_inertia
+                + 2.0 * p.wheel_inertia * half_track * half_track / (radius * radius) + p.body_yaw_inertia
+                + half_track * half_track * inertia_excess)
+    yaw_upright = sine * sine * planar.m_phiphi + cosine * cosine * spin_yaw
+    yaw_tilt = cosine * cosine * (p.body_mass * p.body_height * p.body_height + p.body_roll_inertia
+                                  - p.body_yaw_inertia)
+    half_track_over_radius = half_track / radius
+    inverse_radius = planar.inverse_radius
+    return TwoWheelModel(
+        sagittal, yaw_upright, yaw_tilt, half_track_over_radius, sine,
+        p.wheel_inertia * cosine * half_track * (right_square - left_square),
+        1.0 / left_radius - inverse_radius, 1.0 / right_radius - inverse_radius,
+        cosine * half_track / left_radius + sine - half_track_over_radius,
+        cosine * half_track / right_radius - sine - half_track_over_radius)
 
 
 def equations_of_motion(sin_pitch, cos_pitch, speed, yaw_rate, pitch_rate, left_torque, right_torque,
                         forward_force, lateral_force, machine: TwoWheelModel):
-    """M and f of the module docstring: ``(m_vv, m_vφ, m_φφ, m_ψψ, f_v, f_ψ, f_φ)``.
+    """M and f of the module docstring: ``(m_vv, m_vφ, m_φφ, m_ψψ, m_vψ, m_ψφ, f_v, f_ψ, f_φ)``.
 
     The (v, φ) part is the planar :func:`~segway_gym.sim.physics.equations_of_motion` with the summed torque
-    and the forward push; turning adds the centrifugal terms ψ̇²·(...) and the yaw row.
+    and the forward push; turning adds the centrifugal terms ψ̇²·(...) and the yaw row, and a tyre mismatch
+    the camber's couplings and each wheel's own radius.
     """
     sagittal = machine.sagittal
     m_vv, m_vphi, m_phiphi, f_v, f_phi = physics.equations_of_motion(
         sin_pitch, cos_pitch, pitch_rate, left_torque + right_torque, forward_force, sagittal)
-    yaw_tilt = machine.yaw_tilt
-    tilt_product = yaw_tilt * sin_pitch * cos_pitch
-    f_v = f_v + sagittal.coupling * sin_pitch * yaw_rate * yaw_rate
-    f_phi = f_phi + tilt_product * yaw_rate * yaw_rate
-    m_psipsi = machine.yaw_upright + yaw_tilt * sin_pitch * sin_pitch
+    camber = machine.camber_sine
+    tilt_product = machine.yaw_tilt * sin_pitch * cos_pitch
+    lean = sagittal.coupling * sin_pitch
+    f_v = (f_v + lean * yaw_rate * (yaw_rate + 2.0 * camber * pitch_rate)
+           + (machine.left_inverse_radius_excess * left_torque + machine.right_inverse_radius_excess * right_torque))
+    f_phi = (f_phi + tilt_product * yaw_rate * yaw_rate
+             + camber * sin_pitch * (lateral_force * sagittal.half_length - sagittal.coupling * yaw_rate * speed))
+    m_psipsi = machine.yaw_upright + machine.yaw_tilt * sin_pitch * sin_pitch
     f_psi = (machine.half_track_over_radius * (right_torque - left_torque)
              - 2.0 * tilt_product * yaw_rate * pitch_rate
-             - sagittal.coupling * sin_pitch * yaw_rate * speed
-             + lateral_force * sagittal.half_length * sin_pitch)
-    return m_vv, m_vphi, m_phiphi, m_psipsi, f_v, f_psi, f_phi
+             - lean * yaw_rate * speed
+             + lateral_force * sagittal.half_length * sin_pitch
+             + (machine.right_yaw_lever_excess * right_torque - machine.left_yaw_lever_excess * left_torque
+                + camber * sagittal.half_length * cos_pitch * forward_force))
+    return (m_vv, m_vphi, m_phiphi, m_psipsi, machine.speed_yaw_inertia + camber * m_vphi, camber * m_phiphi,
+            f_v, f_psi, f_phi)
 
 
 def accelerations(pitch, speed, yaw_rate, pitch_rate, left_torque, right_torque, machine: TwoWheelModel,
                   sin=math.sin, cos=math.cos, forward_force=0.0, lateral_force=0.0):
-    """``(v̇, ψ̈, φ̈) = M⁻¹·f``: the yaw row alone, the (v, φ) block by the planar model's 2×2 solve."""
-    m_vv, m_vphi, m_phiphi, m_psipsi, f_v, f_psi, f_phi = equations_of_motion(
+    """``(v̇, ψ̈, φ̈) = M⁻¹·f``, by the (v, φ) block's 2×2 solve (the planar model's) and the yaw row's Schur
+    complement; on equal tyres the block does not couple to the yaw (``m_vψ = m_ψφ = 0``) and this is the
+    planar solve and ψ̈ = f_ψ/m_ψψ exactly."""
+    m_vv, m_vphi, m_phiphi, m_psipsi, m_vpsi, m_psiphi, f_v, f_psi, f_phi = equations_of_motion(
         sin(pitch), cos(pitch), speed, yaw_rate, pitch_rate, left_torque, right_torque, forward_force,
         lateral_force, machine)
-    speed_dot, pitch_acceleration = physics.solve_mass_matrix(m_vv, m_vphi, m_phiphi, f_v, f_phi)
-    return speed_dot, f_psi / m_psipsi, pitch_acceleration
+    free_speed, free_pitch = physics.solve_mass_matrix(m_vv, m_vphi, m_phiphi, f_v, f_phi)
+    speed_per_yaw, pitch_per_yaw = physics.solve_mass_matrix(m_vv, m_vphi, m_phiphi, m_vpsi, m_psiphi)
+    yaw_acceleration = ((f_psi - m_vpsi * free_speed - m_psiphi * free_pitch)
+                        / (m_psipsi - m_vpsi * speed_per_yaw - m_psiphi * pitch_per_yaw))
+    return (free_speed - speed_per_yaw * yaw_acceleration, yaw_acceleration,
+            free_pitch - pitch_per_yaw * yaw_acceleration)
 
 
 def state_derivative(state, left_torque, right_torque, machine: TwoWheelModel, sin=math.sin, cos=math.cos,
@@ -248,26 +310,35 @@ def integrate_lagged(state, left_torque, right_torque, left_command, right_comma
 
 
 def wheel_rates(state, machine: TwoWheelModel):
-    """(θ̇_L, θ̇_R): each wheel's spin (rad/s, positive rolling forward), from the rolling constraints
-    R·θ̇_L = v − (d/2)·ψ̇ and R·θ̇_R = v + (d/2)·ψ̇."""
+    """(θ̇_L, θ̇_R): each wheel's spin about the axle relative to the axle's frame (rad/s, positive rolling
+    forward), from the rolling constraints R_L·(θ̇_L + s·ψ̇) = v − c·(d/2)·ψ̇ and R_R·(θ̇_R + s·ψ̇) = v + c·(d/2)·ψ̇
+    (on equal tyres R·θ̇ = v ∓ (d/2)·ψ̇)."""
     speed, yaw_rate = state[4], state[5]
     inverse_radius = machine.sagittal.inverse_radius
-    turn = machine.half_track_over_radius * yaw_rate
-    return speed * inverse_radius - turn, speed * inverse_radius + turn
+    lever = machine.half_track_over_radius
+    return (speed * (inverse_radius + machine.left_inverse_radius_excess)
+            - (lever + machine.left_yaw_lever_excess) * yaw_rate,
+            speed * (inverse_radius + machine.right_inverse_radius_excess)
+            + (lever + machine.right_yaw_lever_excess) * yaw_rate)
 
 
 def kinetic_energy(state, machine: TwoWheelModel, cos=math.cos):
-    """T = ½·m_vv·v² + m_b·h·cos φ·v·φ̇ + ½·m_φφ·φ̇² + ½·m_ψψ(φ)·ψ̇² (J)."""
+    """T = ½·wᵀ·M(φ)·w for w = (v, ψ̇, φ̇) (J): the planar part, ½·m_ψψ(φ)·ψ̇², and a tyre mismatch's
+    m_vψ·v·ψ̇ + m_ψφ·ψ̇·φ̇."""
     _, _, _, pitch, speed, yaw_rate, pitch_rate = state
     sagittal = machine.sagittal
-    sin_squared = 1.0 - cos(pitch) ** 2
+    cos_pitch = cos(pitch)
+    sin_squared = 1.0 - cos_pitch ** 2
     yaw_inertia = machine.yaw_upright + machine.yaw_tilt * sin_squared
+    camber = machine.camber_sine
     return (physics.kinetic_energy((0.0, pitch, speed, pitch_rate), sagittal, cos)
-            + 0.5 * yaw_inertia * yaw_rate * yaw_rate)
+            + 0.5 * yaw_inertia * yaw_rate * yaw_rate
+            + yaw_rate * ((machine.speed_yaw_inertia + camber * sagittal.coupling * cos_pitch) * speed
+                          + camber * sagittal.m_phiphi * pitch_rate))
 
 
 def potential_energy(state, machine: TwoWheelModel, cos=math.cos):
-    """U = m_b·g·h·cos φ (J), zero at the axle's height: the planar model's."""
+    """U = m_b·g·h·c·cos φ (J), zero at the axle's height: the planar model's, with the camber's cosine c."""
     return physics.potential_energy((0.0, state[3], 0.0, 0.0), machine.sagittal, cos)
 
 
