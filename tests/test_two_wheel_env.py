@@ -402,7 +402,9 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     assert "got 'pid'" in error
     assert evaluate.main(["pretrained:Segway-v0/ppo", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
     assert "pretrained:Segway-v0/ppo was trained on Segway-v0, not SegwayTurn-v0" in capsys.readouterr().err
-    assert evaluate.main(["lqr", "--env", "SegwayTurn-v0", "--suite", "robust"]) == 2
+    # The robustness suite serves the riding task too (tests/test_two_wheel_suite.py has the path's).
+    assert evaluate.main(["lqr", "--env", "SegwayTurn-v0", "--suite", "robust", "--episodes", "1"]) == 0
+    assert "| tyre mismatch 16 mm | 100% |" in capsys.readouterr().out
 
 
 # Training on the floor ----------------------------------------------------------------------------

@@ -29,7 +29,9 @@ region_of_attraction.png (and with --video, one GIF per policy).
 segway_gym.control.suite instead (the nominal machine, each disturbance alone at
 four levels, SegwayRobust-v0's default with its sensor scaled or its machine
 ranges widened, and that default itself) and writes robust.json, robust.csv,
-robust.md and robust.png to --out.
+robust.md and robust.png to --out. On a two-wheeled env (--env SegwayPath-v0)
+it runs the two-wheeled grid of segway_gym.control.two_wheel_suite (a tyre
+mismatch among its disturbances, SegwayPathRobust-v0's default as its last cell).
 """
 
 from __future__ import annotations
@@ -137,8 +139,6 @@ def evaluate_two_wheel(args, overrides: dict) -> dict:
     from segway_gym.policies import is_policy_file, policy_name, policy_task
 
     env_id = task_of(args)
-    if args.suite:
-        raise ValueError(f"--suite robust serves the planar envs; {env_id} has no robust models yet")
     files = [spec for spec in args.policies if is_policy_file(spec)]
     unknown = [spec for spec in args.policies if spec not in TWO_WHEEL_BASELINES and spec not in files]
     if unknown:
@@ -172,6 +172,9 @@ def evaluate_two_wheel(args, overrides: dict) -> dict:
             chosen[name] = models.load_model(spec, kwargs, args.algo, args.trust_pickle, env_id=env_id)
         else:
             chosen[name] = two_wheel_baseline(spec, kwargs)
+    if args.suite:
+        return two_wheel_suite(args, {name: spec if spec in TWO_WHEEL_BASELINES else chosen[name]
+                                      for name, spec in zip(chosen, args.policies, strict=True)}, kwargs)
     results, rollouts = two_wheel_evaluation.evaluate(chosen, env_id, kwargs, args.episodes, args.seed)
     two_wheel_evaluation.print_table(results)
     if args.out is not None:
@@ -180,6 +183,25 @@ def evaluate_two_wheel(args, overrides: dict) -> dict:
             written += two_wheel_evaluation.write_videos(chosen, env_id, kwargs, args.seed, args.out)
         print(f"wrote {', '.join(written)} to {args.out}/")
     return results
+
+
+def two_wheel_suite(args, policies: dict, kwargs: dict) -> dict:
+    """``--suite robust`` on a two-wheeled env (:mod:`segway_gym.control.two_wheel_suite`): a baseline (named)
+    designed per condition, a learned policy as it is."""
+    from tqdm import tqdm
+
+    from segway_gym.control import reports
+    from segway_gym.control.two_wheel_suite import run_two_wheel_suite, two_wheel_conditions
+
+    conditions = two_wheel_conditions()
+    with tqdm(total=len(conditions) * len(policies), desc="suite", leave=False, disable=None) as bar:
+        result = run_two_wheel_suite(policies, args.episodes, args.seed, kwargs, conditions,
+                                     progress=lambda text: (bar.set_postfix_str(text), bar.update()))
+    print(reports.suite_table(result))
+    if args.out is not None:
+        written = reports.write_suite(result, args.out, plot=not args.no_plots)
+        print(f"wrote {', '.join(written)} to {args.out}/")
+    return result
 
 
 def main(argv: list[str] | None = None, prog: str = "evaluate.py") -> int:

@@ -141,7 +141,7 @@ def robust_suite(suite: dict, path: Path) -> None:
                width, label=name)
     ax.set_xticks(np.arange(len(fixed)) + 0.4 - width / 2, fixed)
     ax.set_ylim(0, 1.05)
-    ax.set_title("nominal and SegwayRobust-v0's default")
+    ax.set_title("nominal and the robust default")
     for extra in axes.flat[len(disturbances) + 1:]:
         extra.axis("off")
     for ax in axes[:, 0]:

@@ -77,7 +77,7 @@ TWO_WHEEL_ROBUST_DEFAULTS = {
     # SegwayRobust-v0's machines and sensors, on two wheels: the same riders (50-120 kg, the centre of gravity
     # 0.7-0.9 m above the axle), the body's roll inertia ranging as its pitch inertia (a body as wide as deep),
     # its yaw inertia with the rider's mass; each motor half of the planar motor's range. Both tyres draw one
-    # radius: a left/right mismatch is not modelled.
+    # radius: a left/right mismatch (wheel_radius_difference) is not drawn, so that the episodes stay as they were.
     "param_ranges": {
         "body_mass": [85.0, 155.0],
         "body_height": [0.7, 0.9],

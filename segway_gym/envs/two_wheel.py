@@ -184,7 +184,9 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``param_ranges``: ``{field: [low, high]}`` of
       :class:`~segway_gym.sim.two_wheel.TwoWheelParams` fields; each episode's
       machine draws them uniformly, the rest are ``params``'. Both wheels draw one
-      radius: a left/right tyre mismatch is not modelled.
+      radius; ``wheel_radius_difference`` (m, signed: the left tyre's rolling radius
+      less the right's) draws a left/right tyre mismatch, which tilts the axle and
+      makes the machine drift (``docs/physics.md``, "A left/right tyre mismatch").
     * ``push_rate``: pushes per second on the body's centre of gravity (a Poisson
       process while none acts; default 0: none), each of magnitude uniform in
       ``push_force`` (N, default [50, 150]), in a horizontal direction uniform
@@ -204,7 +206,8 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
       perfect machine by default; the sensors', the motors' and the machine's
       disturbances as arguments, and ``SegwayPathRobust-v0`` with them on. (The
       first release of SegwayTurn-v0 and SegwayPath-v0 had no machine ranges,
-      motor lag or pushes; their default episodes are unchanged.)
+      motor lag or pushes, and no tyre mismatch; their default episodes, and
+      SegwayPathRobust-v0's, are unchanged.)
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
