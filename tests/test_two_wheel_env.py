@@ -661,13 +661,22 @@ def test_a_push_is_drawn_as_an_arrow_over_the_body():
     assert (pushed == PUSH).all(axis=-1).sum() > 50 and not (unpushed == PUSH).all(axis=-1).any()
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_numpy_and_numba_backends_agree(env_id):
-    """The compiled mechanics are the numpy step's functions with trig's sine: every state, reward, end and
-    info value the same to 1e-12 over 200 steps of wild actions, falls and autoresets included; and a numba
-    batch pickles."""
+BACKEND_CASES = {**{env_id: TWO_WHEEL_DEFAULTS[env_id] for env_id in IDS},
+                 # what no id turns on: noise on motors that do not lag, a delay, past actions observed, a bias
+                 "ride, noisy motors without lag": {"goal": "ride", "torque_noise": 3.0, "action_delay": 1,
+                                                    "observe_actions": 2, "tilt_bias": 0.02,
+                                                    "obs_noise": [0.01, 0.0, 0.05, 0.0]},
+                 "path, delayed, pushed": {"goal": "path", "action_delay": 2, "observe_actions": 1,
+                                           "push_rate": 1.0, "substeps": 2}}
+
+
+@pytest.mark.parametrize("case", BACKEND_CASES)
+def test_numpy_and_numba_backends_agree(case):
+    """The compiled passes are the numpy step's functions with trig's sine: every state, observation, reward,
+    end and info value the same to 1e-12 over 200 steps of wild actions, falls and autoresets included (the
+    new episodes' paths built in the compiled pass); and a numba batch pickles."""
     n = 300
-    envs = [TwoWheelVectorEnv(n, max_episode_steps=80, backend=b, **TWO_WHEEL_DEFAULTS[env_id])
+    envs = [TwoWheelVectorEnv(n, max_episode_steps=80, backend=b, **BACKEND_CASES[case])
             for b in ("numpy", "numba")]
     assert [env.backend for env in envs] == ["numpy", "numba"]
     outputs = [env.reset(seed=5) for env in envs]
@@ -676,6 +685,8 @@ def test_numpy_and_numba_backends_agree(env_id):
     for action in np.random.default_rng(11).uniform(-1.5, 1.5, (200, n, 2)):
         ends += step_backends_alike(envs, action).sum()
     assert ends > n
+    np.testing.assert_allclose(envs[0].paths if envs[0].paths is not None else 0.0,
+                               envs[1].paths if envs[1].paths is not None else 0.0, rtol=0, atol=1e-12)
     clone = pickle.loads(pickle.dumps(envs[1]))
     action = np.full((n, 2), 0.1)
     np.testing.assert_array_equal(clone.step(action)[0], envs[1].step(action)[0])

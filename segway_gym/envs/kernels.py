@@ -55,7 +55,7 @@ for _function in (physics.model, physics.mass_matrix, physics.equations_of_motio
     register_jitable(_function)
 
 
-def inlined(module, names, calls=None):
+def inlined(module, names, calls=None, inline="always"):
     """``module``'s functions ``names``, compiled with ``numba.njit(inline="always")``: their own code
     objects, under a copy of the module's globals in which these names (and ``calls``, {name: dispatcher}
     of functions they call from other modules) are the compiled versions, so that they call each other
@@ -65,14 +65,15 @@ def inlined(module, names, calls=None):
     sees it; left as calls (LLVM does not inline a function that large), the loop stays scalar, about
     twice as slow. numba inlines ``njit(inline="always")`` calls in its untyped IR, in about a second;
     ``register_jitable(inline="always")`` inlines in the typed IR and re-types the kernel at every call
-    site: minutes per kernel, and an internal error with the robust models.
+    site: minutes per kernel, and an internal error with the robust models. ``inline="never"`` compiles them
+    as functions of their own instead, whose array code the parallel kernel that calls them does not analyse.
     """
     namespace = dict(vars(module))
     namespace.update(calls or {})
     for name in names:
         function = getattr(module, name)
         copy = types.FunctionType(function.__code__, namespace, name, function.__defaults__, function.__closure__)
-        namespace[name] = numba.njit(inline="always", fastmath={"contract"})(copy)
+        namespace[name] = numba.njit(inline=inline, fastmath={"contract"})(copy)
     return {name: namespace[name] for name in names}
 
 
@@ -81,12 +82,12 @@ compiled_physics = inlined(physics, ("mass_matrix", "equations_of_motion", "solv
                              "state_derivative", "rk4_stages", "integrate", "lag_profile", "integrate_lagged",
                              "kinetic_energy", "potential_energy", "mechanical_energy"))
 compiled_disturbances = inlined(disturbances, ("motor_command",))
-_reward = inlined(reward_module, ("cost_terms", "total_cost", "reward_from_cost"))
+compiled_reward = inlined(reward_module, ("cost_terms", "total_cost", "reward_from_cost"))
 # The step sequence's actuator, calling the inlined physics: the whole nominal step is then one loop body.
 _step = inlined(step_module, ("held", "lagged", "actuate", "outcome"),
                 {"integrate": compiled_physics["integrate"], "integrate_lagged": compiled_physics["integrate_lagged"],
                  "motor_command": compiled_disturbances["motor_command"],
-                 "mechanical_energy": compiled_physics["mechanical_energy"], **_reward})
+                 "mechanical_energy": compiled_physics["mechanical_energy"], **compiled_reward})
 sin, cos = _trig["sin"], _trig["cos"]
 integrate, mechanical_energy = compiled_physics["integrate"], compiled_physics["mechanical_energy"]
 actuate, held, lagged = _step["actuate"], _step["held"], _step["lagged"]

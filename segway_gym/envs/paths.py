@@ -98,28 +98,8 @@ class PathModel:
     def from_uniforms(self, uniforms: np.ndarray, duration: float) -> np.ndarray:
         """The paths of ``count`` episodes from (count, :attr:`draws`) uniforms: (count, points, 3) of the
         floor's x, y (m) and the path's heading (rad) at each point."""
-        count = len(uniforms)
-        weights = 1.0 - uniforms[:, 0:SINES]  # in (0, 1]
-        low, high = self.path_wavelength
-        wavelengths = low + (high - low) * uniforms[:, SINES:2 * SINES]
-        phases = 2.0 * math.pi * uniforms[:, 2 * SINES:3 * SINES]
-        s = self.path_spacing * np.arange(self.points(duration))
-        # The weighted sines summed one by one, in the order a reduction over them adds: the same numbers as
-        # numpy's sum over a (count, points, sines) array, at two thirds of its time.
-        waves = weights[:, 0:1] * np.sin(2.0 * math.pi * s[None, :] / wavelengths[:, 0:1] + phases[:, 0:1])
-        for k in range(1, SINES):
-            waves += weights[:, k:k + 1] * np.sin(2.0 * math.pi * s[None, :] / wavelengths[:, k:k + 1]
-                                                  + phases[:, k:k + 1])
-        curvature = self.max_curvature * waves / weights.sum(axis=1, keepdims=True)
-        # The heading by the trapezoid rule, the points along each chord at its middle heading: exact for
-        # piecewise-constant curvature, and within spacing² of the curve otherwise.
-        heading = np.zeros_like(curvature)
-        np.cumsum(0.5 * self.path_spacing * (curvature[:, 1:] + curvature[:, :-1]), axis=1, out=heading[:, 1:])
-        middle = 0.5 * (heading[:, 1:] + heading[:, :-1])
-        path = np.zeros((count, len(s), 3))
-        np.cumsum(self.path_spacing * np.cos(middle), axis=1, out=path[:, 1:, 0])
-        np.cumsum(self.path_spacing * np.sin(middle), axis=1, out=path[:, 1:, 1])
-        path[:, :, 2] = heading
+        path = np.zeros((len(uniforms), self.points(duration), 3))
+        curve_into(path, uniforms, self.max_curvature, *self.path_wavelength, self.path_spacing)
         return path
 
     @property
@@ -131,6 +111,42 @@ class PathModel:
         return {"path_speed": self.path_speed, "max_curvature": self.max_curvature,
                 "path_wavelength": list(self.path_wavelength), "path_spacing": self.path_spacing,
                 "path_limit": self.path_limit, "lookahead": list(self.lookahead)}
+
+
+def running_sums(values, out):
+    """``out[:, j] = values[:, 0] + ... + values[:, j]``, row by row, in that order (numpy's ``cumsum``; the
+    compiled batch passes a loop of its own, :mod:`segway_gym.envs.two_wheel_kernels`)."""
+    np.cumsum(values, axis=1, out=out)
+
+
+def curve_into(path, uniforms, max_curvature, wavelength_low, wavelength_high, spacing, sin=np.sin, cos=np.cos):
+    """Write into ``path`` (count, points, 3, zeros) the x, y (m) and heading (rad) of the curves of ``count``
+    episodes from their (count, :attr:`PathModel.draws`) ``uniforms`` (the module docstring's curvature).
+
+    Array operations that numba compiles as they are, so that the compiled batch draws its paths with this
+    very function (:mod:`segway_gym.envs.two_wheel_kernels`), with ``sin`` and ``cos`` of arrays of its own:
+    :mod:`segway_gym.sim.trig`'s element by element, a fifth of the C library's time."""
+    points = path.shape[1]
+    weights = 1.0 - uniforms[:, 0:SINES]  # in (0, 1]
+    wavelengths = wavelength_low + (wavelength_high - wavelength_low) * uniforms[:, SINES:2 * SINES]
+    phases = 2.0 * math.pi * uniforms[:, 2 * SINES:3 * SINES]
+    s = spacing * np.arange(points).reshape((1, points))
+    # The weighted sines summed one by one, in the order a reduction over them adds: the same numbers as
+    # numpy's sum over a (count, points, sines) array, at two thirds of its time.
+    waves = weights[:, 0:1] * sin(2.0 * math.pi * s / wavelengths[:, 0:1] + phases[:, 0:1])
+    total = weights[:, 0:1].copy()
+    for k in range(1, SINES):
+        waves += weights[:, k:k + 1] * sin(2.0 * math.pi * s / wavelengths[:, k:k + 1] + phases[:, k:k + 1])
+        total += weights[:, k:k + 1]
+    curvature = max_curvature * waves / total
+    # The heading by the trapezoid rule, the points along each chord at its middle heading: exact for
+    # piecewise-constant curvature, and within spacing² of the curve otherwise.
+    heading = np.zeros_like(curvature)
+    running_sums(0.5 * spacing * (curvature[:, 1:] + curvature[:, :-1]), heading[:, 1:])
+    middle = 0.5 * (heading[:, 1:] + heading[:, :-1])
+    running_sums(spacing * cos(middle), path[:, 1:, 0])
+    running_sums(spacing * sin(middle), path[:, 1:, 1])
+    path[:, :, 2] = heading
 
 
 def in_frame(dx, dy, heading, cos, sin):

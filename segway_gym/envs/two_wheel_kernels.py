@@ -1,35 +1,49 @@
-"""The two-wheeled batch's compiled passes: the motors and mechanics, and the path search, by numba.
+"""The two-wheeled batch's compiled passes, by numba: the motors and the mechanics, then the rest of the step.
 
 As :mod:`segway_gym.envs.kernels` does for the planar envs, nothing here
-restates a formula or a step: :func:`mechanics` calls the very functions of
-:mod:`segway_gym.envs.two_wheel_step` and :mod:`segway_gym.sim.two_wheel` (and,
-through them, the planar :mod:`segway_gym.sim.physics` and the motor of
-:mod:`segway_gym.sim.disturbances`), and :func:`follow` the single env's
-:func:`segway_gym.envs.paths.follow_into`, compiled as they are, with the
-branch-free sine and cosine of :mod:`segway_gym.sim.trig`, env by env, in
-parallel over the cores. They replace the two parts of
-:class:`~segway_gym.envs.TwoWheelVectorEnv`'s step that are arithmetic on every
-env: the motors with the four RK4 stages (half a nominal step's time on
-numpy), and the nearest-point search with the path's errors (a third of a
-path step's). The draws of new episodes (their paths), the reward and the
-observation stay the numpy backend's.
+restates a formula or a step: the kernels call the very functions of
+:mod:`segway_gym.envs.two_wheel_step`, :mod:`segway_gym.sim.two_wheel`,
+:mod:`segway_gym.envs.paths` and :mod:`segway_gym.envs.two_wheel_task` (and,
+through them, the planar :mod:`segway_gym.sim.physics`, the motor of
+:mod:`segway_gym.sim.disturbances` and the reward of
+:mod:`segway_gym.envs.reward`), compiled as they are, with the branch-free sine
+and cosine of :mod:`segway_gym.sim.trig`, env by env, in parallel over the
+cores. A step of :class:`~segway_gym.envs.TwoWheelVectorEnv` is two calls, with
+the draws of new episodes between them (numpy's generator, as the numpy
+backend draws them):
 
-Needs ``pip install "segway-gym[fast]"``. Compiling a variant (with or without
-pushes) takes 15-30 s on first use, then it loads from numba's on-disk cache;
-the kernels close over a digest of the modules they compile in, so that
-editing them recompiles them (see :mod:`segway_gym.envs.kernels`).
+* :func:`mechanics`: each env's motors and RK4 step
+  (:func:`~segway_gym.envs.two_wheel_step.actuate`). With the models that are
+  off passed as None, the nominal loop reads the state and the commands and
+  writes only the state, a loop LLVM vectorises; so the shared machine comes as
+  a flat tuple of numbers (an array's entries might alias the state, and their
+  loads would stay in the loop), and each component is stored by name;
+* :func:`observe`: the new episodes' paths (:func:`~segway_gym.envs.paths.curve_into`),
+  then each env's task errors (the path search, :func:`~segway_gym.envs.paths.follow_into`,
+  or the commands'), what the step earns (:func:`~segway_gym.envs.two_wheel_step.outcome`),
+  the termination, the applied torques, the sensors' reading
+  (:func:`~segway_gym.envs.two_wheel_step.sense`) and the observation row.
+
+Needs ``pip install "segway-gym[fast]"``. Compiling a variant (by the task and
+the models that are on) takes 15-40 s on first use, then it loads from numba's
+on-disk cache; the kernels close over a digest of the modules they compile in,
+so that editing them recompiles them (see :mod:`segway_gym.envs.kernels`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import inspect
+import math
 import types
 
 import numba
+import numpy as np
 from numba.extending import register_jitable
 
-from segway_gym.envs import kernels, paths, two_wheel_step
+from segway_gym.envs import kernels, paths, two_wheel_step, two_wheel_task
+from segway_gym.envs import reward as reward_module
+from segway_gym.envs.task import OBSERVATION_BOUND
 from segway_gym.sim import disturbances, physics, trig, two_wheel
 
 for _function in (two_wheel.planar_fields, two_wheel.model):
@@ -45,17 +59,58 @@ def _module(module, functions: dict) -> types.ModuleType:
 
 
 _two_wheel = kernels.inlined(two_wheel, ("equations_of_motion", "accelerations", "state_derivative", "rk4_stages",
-                                         "rk4_step", "integrate", "integrate_lagged"),
+                                         "rk4_step", "integrate", "integrate_lagged", "kinetic_energy",
+                                         "potential_energy", "mechanical_energy"),
                              {"physics": _module(physics, kernels.compiled_physics)})
-_step = kernels.inlined(two_wheel_step, ("actuate",),
-                        {"two_wheel": _module(two_wheel, _two_wheel),
-                         "motor_command": kernels.compiled_disturbances["motor_command"]})
-actuate = _step["actuate"]
+_task = kernels.inlined(two_wheel_task, ("cost_terms", "is_terminal"))
+_calls = {"two_wheel": _module(two_wheel, _two_wheel), "motor_command": kernels.compiled_disturbances["motor_command"],
+          "cost_terms": _task["cost_terms"], "reward_from_cost": kernels.compiled_reward["reward_from_cost"]}
+_step = kernels.inlined(two_wheel_step, ("actuate", "sense", "outcome"), _calls)
+actuate, sense, outcome = _step["actuate"], _step["sense"], _step["outcome"]
+is_terminal = _task["is_terminal"]
+motor_command = kernels.compiled_disturbances["motor_command"]
+in_bounds = kernels.in_bounds
+
+
+@numba.njit(inline="always")
+def _running_sums(values, out):
+    """:func:`segway_gym.envs.paths.running_sums` in loops (numba's ``cumsum`` has no ``axis``): the same
+    additions in the same order."""
+    for i in range(values.shape[0]):
+        total = 0.0
+        for j in range(values.shape[1]):
+            total += values[i, j]
+            out[i, j] = total
+
+
 follow_into = kernels.inlined(paths, ("wrap_angle", "in_frame", "follow_into"))["follow_into"]
+curve_into = kernels.inlined(paths, ("curve_into",), {"running_sums": _running_sums})["curve_into"]
 sin, cos = kernels.sin, kernels.cos
 
+
+@numba.njit(inline="always")
+def _elementwise(function, x):
+    """``function`` of each element of the array ``x``: trig's sine and cosine as the array functions that
+    :func:`~segway_gym.envs.paths.curve_into` takes (LLVM vectorises the loop)."""
+    out = np.empty(x.shape)
+    flat, values = out.reshape(-1), np.ascontiguousarray(x).reshape(-1)
+    for k in range(flat.shape[0]):
+        flat[k] = function(values[k])
+    return out
+
+
+@numba.njit(inline="always")
+def _sines(x):
+    return _elementwise(sin, x)
+
+
+@numba.njit(inline="always")
+def _cosines(x):
+    return _elementwise(cos, x)
+
 SOURCES_DIGEST = hashlib.sha256(b"".join(
-    inspect.getsource(module).encode() for module in (physics, disturbances, trig, two_wheel, two_wheel_step, paths))
+    inspect.getsource(module).encode()
+    for module in (physics, disturbances, trig, two_wheel, two_wheel_step, two_wheel_task, paths, reward_module))
 ).hexdigest()
 """A digest of the modules the kernel compiles in; part of its cache key (:mod:`segway_gym.envs.kernels`)."""
 
@@ -78,53 +133,170 @@ def _kernel(digest: str):
     """The compiled kernels, closed over ``digest`` (:data:`SOURCES_DIGEST`)."""
 
     @numba.njit(cache=True, parallel={"fusion": False}, fastmath={"contract"})
-    def mechanics(state, torques, commanded, machines, noise, torque_noise, force, time_constant, dt, substeps):
+    def mechanics(state, torques, commanded, machines, nominal, noise, torque_noise, force, time_constant, dt,
+                  substeps):
         """Every env's :func:`~segway_gym.envs.two_wheel_step.actuate`, in place: ``state`` (7, N) moves over
-        ``dt``, ``torques`` (2, N) receives each wheel's applied torque (N·m; the lagging motors' state).
+        ``dt``.
 
         ``commanded`` (2, N): the actions the motors obey (``action_delay`` steps old). ``machines`` (13, N)
-        gives each env its machine, or (13, 1) one for all (the machine's coefficients are computed in the
-        loop: a nested named tuple cannot be handed to a parallel loop). ``noise`` (N, 2): standard normal
-        draws, times ``torque_noise`` (N·m) on each wheel's command. ``force`` (2, N): each env's push (N,
-        floor axes), or None. ``time_constant`` (s): the motors' lag, 0 for none.
+        gives each env its machine (rows in TwoWheelParams' field order), or None: ``nominal``, a
+        ``TwoWheelParamsTuple`` of numbers, is every env's. ``noise`` (N, 2): standard normal draws, times
+        ``torque_noise`` (N·m) on each wheel's command, or None. ``force`` (2, N): each env's push (N, floor
+        axes), or None. ``time_constant`` (s): the motors' lag, or None for none; with it, ``torques`` (2, N)
+        holds the applied torques (N·m) and receives the new ones (without it, :func:`observe` writes them).
         """
         digest  # noqa: B018  (a closure cell: part of the cache key)
-        count = machines.shape[1]
         for i in numba.prange(state.shape[1]):
-            machine, max_torque = machine_at(machines, i % count)  # column 0 when shared
+            if machines is not None:
+                machine, max_torque = machine_at(machines, i)
+            else:
+                machine, max_torque = two_wheel.model(nominal), nominal.max_torque
+            if noise is not None:
+                left_noise, right_noise = noise[i, 0], noise[i, 1]
+            else:
+                left_noise, right_noise = 0.0, 0.0
             if force is not None:
                 push_x, push_y = force[0, i], force[1, i]
             else:
                 push_x, push_y = 0.0, 0.0
+            # One call of actuate for both cases: two inlined copies trip numba's array analysis.
+            if time_constant is not None:
+                lag, left, right = time_constant, torques[0, i], torques[1, i]
+            else:
+                lag, left, right = 0.0, 0.0, 0.0
             s = (state[0, i], state[1, i], state[2, i], state[3, i], state[4, i], state[5, i], state[6, i])
-            moved, left, right = actuate(s, torques[0, i], torques[1, i], commanded[0, i], commanded[1, i],
-                                         max_torque, noise[i, 0], noise[i, 1], torque_noise, push_x, push_y,
-                                         time_constant, dt, substeps, machine, sin, cos, min, max)
-            for k in range(7):
-                state[k, i] = moved[k]
-            torques[0, i] = left
-            torques[1, i] = right
+            moved, left, right = actuate(s, left, right, commanded[0, i], commanded[1, i], max_torque, left_noise,
+                                         right_noise, torque_noise, push_x, push_y, lag, dt, substeps, machine, sin,
+                                         cos, min, max)
+            if time_constant is not None:
+                torques[0, i] = left
+                torques[1, i] = right
+            # Stored by name: a loop over the components indexes the tuple at run time, and the loop stays scalar.
+            state[0, i] = moved[0]
+            state[1, i] = moved[1]
+            state[2, i] = moved[2]
+            state[3, i] = moved[3]
+            state[4, i] = moved[4]
+            state[5, i] = moved[5]
+            state[6, i] = moved[6]
 
-    @numba.njit(cache=True, parallel=True, fastmath={"contract"})
-    def follow(path, index, state, low, high, lookahead_steps, path_spacing, cross_track, heading_error, progress,
-               ahead):
-        """Every env's :func:`~segway_gym.envs.paths.follow_into` on its path (N, points, 3), in place: ``index``
-        (N,) moves to each env's nearest point, searched in ``index + low`` to ``index + high - 1`` (an index
-        below 0, a new episode's, first searches the whole path, as the numpy batch does), from the (7, N)
-        ``state``; ``cross_track``, ``heading_error``, ``progress`` (N,) and ``ahead`` (N, 2·lookaheads)
-        receive the errors there."""
+    @numba.njit(cache=True, fastmath={"contract"})
+    def build_paths(path, restart, uniforms, max_curvature, wavelength_low, wavelength_high, spacing):
+        """The paths (N, points, 3) of the envs of ``restart`` from their rows of ``uniforms``
+        (:func:`~segway_gym.envs.paths.curve_into`). Not a parallel loop: numba's parallel array analysis
+        does not follow the broadcasting of its array code."""
         digest  # noqa: B018
-        points = path.shape[1]
-        for i in numba.prange(path.shape[0]):
-            x, y, heading = state[0, i], state[1, i], state[2, i]
-            start = index[i]
-            if start < 0:
-                start = follow_into(path[i], 0, x, y, heading, 0, points, lookahead_steps, path_spacing, ahead[i],
-                                    cos, sin)[0]
-            index[i], cross_track[i], heading_error[i], progress[i] = follow_into(
-                path[i], start, x, y, heading, low, high, lookahead_steps, path_spacing, ahead[i], cos, sin)
+        for j in range(restart.shape[0]):
+            i = restart[j]
+            path[i, 0, 0] = 0.0
+            path[i, 0, 1] = 0.0
+            curve_into(path[i:i + 1], uniforms[j:j + 1], max_curvature, wavelength_low, wavelength_high, spacing,
+                       _sines, _cosines)
 
-    return mechanics, follow
+    @numba.njit(cache=True, parallel={"fusion": False}, fastmath={"contract"})
+    def observe(state, actions, machines, nominal, weights, tilt_limit, path_limit, scored, references, path,
+                index, restart, path_uniforms, curve, window, lookahead_steps, path_spacing, path_speed, ahead,
+                commanded, noise, torque_noise, torques, tilt_bias, sensor_noise, obs_noise, history,
+                observe_actions, obs, terms, reward, energy, terminated, progress):
+        """Every env's errors, earnings, termination and observation from its (7, N) ``state`` after the step,
+        in place.
+
+        * ``actions`` (2, N): the clipped actions; ``machines``/``nominal`` as :func:`mechanics`;
+          ``weights``: a ``TwoWheelWeightsTuple``.
+        * Riding (``path`` None): each step is scored against the commands ``scored`` (2, N) and the
+          observation shows ``references`` (2, N), the next step's.
+        * ``restart``: the envs that began an episode in this step (an index array), or None.
+        * The path: ``path`` (N, points, 3); the envs of ``restart`` first get the paths of their rows of
+          ``path_uniforms`` (None: no new paths), with ``curve`` = (max_curvature, wavelength_low,
+          wavelength_high) and ``path_spacing``. ``index`` (N,) moves to each env's nearest point, searched in
+          ``window`` about the last (an index below 0, a new episode's, first searches the whole path);
+          ``ahead`` (N, 2·lookaheads) receives the lookahead points, ``progress`` (N,) the arc length reached.
+        * ``commanded`` (2, N), unless None (the motors lag, or a reset): ``torques`` (2, N) receives each
+          wheel's motor command (:func:`~segway_gym.sim.disturbances.motor_command`, with ``noise`` (N, 2) or
+          None, times ``torque_noise``), the torque that acted over the step; 0 for the envs of ``restart``.
+        * The sensors: ``tilt_bias`` (N,) or None, ``sensor_noise`` (N, 4) standard normals or None, times the
+          four standard deviations ``obs_noise``; then the last ``observe_actions`` actions of ``history``
+          (L, 2, N).
+        * Out: ``obs`` (N, width) float32, clipped into the space where an episode ended; ``terms`` (8, N):
+          the seven cost terms and the cost; ``reward``, ``energy``, ``terminated`` (N,).
+        """
+        digest  # noqa: B018
+        if path_uniforms is not None:
+            build_paths(path, restart, path_uniforms, curve[0], curve[1], curve[2], path_spacing)
+        shown = 2 if path is None else 2 + ahead.shape[1]
+        first_action = 4 + shown
+        for i in numba.prange(state.shape[1]):
+            s = (state[0, i], state[1, i], state[2, i], state[3, i], state[4, i], state[5, i], state[6, i])
+            if machines is not None:
+                machine, max_torque = machine_at(machines, i)
+            else:
+                machine, max_torque = two_wheel.model(nominal), nominal.max_torque
+            # Each optional array is used under a test of its own None-ness, which numba decides as it compiles.
+            speed_error, yaw_rate_error, cross_track, heading_error = 0.0, 0.0, 0.0, 0.0
+            if scored is not None:
+                speed_error, yaw_rate_error = s[4] - scored[0, i], s[5] - scored[1, i]
+            if path is not None:
+                points = path.shape[1]
+                start = index[i]
+                if start < 0:
+                    start = follow_into(path[i], 0, s[0], s[1], s[2], 0, points, lookahead_steps, path_spacing,
+                                        ahead[i], cos, sin)[0]
+                index[i], cross_track, heading_error, progress[i] = follow_into(
+                    path[i], start, s[0], s[1], s[2], window[0], window[1], lookahead_steps, path_spacing, ahead[i],
+                    cos, sin)
+                speed_error, yaw_rate_error = s[4] - path_speed, 0.0
+            earned = outcome(s, speed_error, yaw_rate_error, cross_track, heading_error, actions[0, i],
+                             actions[1, i], weights, machine, cos, min)
+            for k in range(8):  # the terms and the cost
+                terms[k, i] = earned[k]
+            reward[i] = earned[8]
+            energy[i] = earned[9]
+            done = is_terminal(s[3], cross_track, tilt_limit, path_limit)
+            terminated[i] = done
+            if commanded is not None:
+                if noise is not None:
+                    left_noise, right_noise = noise[i, 0], noise[i, 1]
+                else:
+                    left_noise, right_noise = 0.0, 0.0
+                torques[0, i] = motor_command(commanded[0, i], max_torque, left_noise, torque_noise, min, max)
+                torques[1, i] = motor_command(commanded[1, i], max_torque, right_noise, torque_noise, min, max)
+            draws = (0.0, 0.0, 0.0, 0.0)
+            if sensor_noise is not None:
+                draws = (sensor_noise[i, 0], sensor_noise[i, 1], sensor_noise[i, 2], sensor_noise[i, 3])
+            bias = tilt_bias[i] if tilt_bias is not None else 0.0
+            reading = sense(s, bias, draws, obs_noise)
+            row = obs[i]
+            row[0], row[1], row[2], row[3] = reading[0], reading[1], reading[2], reading[3]
+            if references is not None:
+                row[4], row[5] = references[0, i], references[1, i]
+            if path is not None:
+                row[4], row[5] = cross_track, heading_error
+                for k in range(ahead.shape[1]):
+                    row[6 + k] = ahead[i, k]
+            for j in range(observe_actions):
+                row[first_action + 2 * j] = history[j, 0, i]
+                row[first_action + 2 * j + 1] = history[j, 1, i]
+            if done:  # clipped into the space, NaN read as 0, from the float64 values as the numpy backend does
+                values = (reading[0], reading[1], reading[2], reading[3])
+                for k in range(4):
+                    row[k] = in_bounds(values[k], OBSERVATION_BOUND)
+                if references is not None:
+                    row[4] = in_bounds(references[0, i], OBSERVATION_BOUND)
+                    row[5] = in_bounds(references[1, i], OBSERVATION_BOUND)
+                if path is not None:
+                    row[4] = in_bounds(cross_track, OBSERVATION_BOUND)
+                    row[5] = in_bounds(in_bounds(heading_error, OBSERVATION_BOUND), math.pi)
+                    for k in range(ahead.shape[1]):
+                        row[6 + k] = in_bounds(ahead[i, k], OBSERVATION_BOUND)
+                for j in range(observe_actions):
+                    row[first_action + 2 * j] = in_bounds(history[j, 0, i], OBSERVATION_BOUND)
+                    row[first_action + 2 * j + 1] = in_bounds(history[j, 1, i], OBSERVATION_BOUND)
+        if restart is not None and commanded is not None:
+            for j in range(restart.shape[0]):  # a new episode starts with its motors at rest
+                torques[0, restart[j]] = 0.0
+                torques[1, restart[j]] = 0.0
+
+    return mechanics, observe
 
 
-mechanics, follow = _kernel(SOURCES_DIGEST)
+mechanics, observe = _kernel(SOURCES_DIGEST)

@@ -14,6 +14,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -68,9 +69,14 @@ class TwoWheelWeights:
     def as_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)
 
+    def as_tuple(self) -> TwoWheelWeightsTuple:
+        """The weights as a plain named tuple (what numba compiles attribute access on)."""
+        return TwoWheelWeightsTuple(*dataclasses.astuple(self))
+
 
 TWO_WHEEL_WEIGHT_FIELDS = ("alive_bonus", "tilt_weight", "tilt_rate_weight", "speed_weight", "yaw_rate_weight",
                            "cross_track_weight", "heading_weight", "torque_weight", "max_cost")
+TwoWheelWeightsTuple = NamedTuple("TwoWheelWeightsTuple", [(name, float) for name in TWO_WHEEL_WEIGHT_FIELDS])
 
 
 def cost_terms(pitch, pitch_rate, speed_error, yaw_rate_error, cross_track, heading_error, left_action,
@@ -101,6 +107,7 @@ class TwoWheelEpisodes:
     speed_command: tuple[np.ndarray, np.ndarray] | None = None
     yaw_rate_command: tuple[np.ndarray, np.ndarray] | None = None
     path: np.ndarray | None = None
+    path_uniforms: np.ndarray | None = None  # (count, PathModel.draws): what the paths are built from
     tilt_bias: np.ndarray | None = None  # (count,): each episode's pitch offset (rad), where tilt_bias > 0
     machine: np.ndarray | None = None  # (len(param_ranges), count): the drawn fields, where param_ranges is set
     push: tuple[np.ndarray, ...] | None = None  # the first pushes (start, end, force_x, force_y), where push_rate > 0
@@ -333,11 +340,12 @@ class TwoWheelTask:
         push_from = machine_from + self.machine.draws
         return 7, bias_from, machine_from, push_from, push_from + (self.pushes.draws if self.pushes.enabled else 0)
 
-    def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None
-                        ) -> TwoWheelEpisodes:
+    def sample_episodes(self, rng: np.random.Generator, count: int, start: np.ndarray | None = None,
+                        build_paths: bool = True) -> TwoWheelEpisodes:
         """The draws of ``count`` new episodes, in one call and one layout that both envs share: per episode
         the start, then the speed's and the yaw rate's schedules, or the path, then the disturbances' that are on.
-        A given ``start`` replaces the drawn one (the draws are the same)."""
+        A given ``start`` replaces the drawn one (the draws are the same). Without ``build_paths`` the paths are
+        left to the caller (the compiled batch builds them), from the episodes' ``path_uniforms``."""
         start_width, bias_from, machine_from, push_from, width = self._layout
         uniforms = rng.random((count, width))
         if start is None:
@@ -352,8 +360,9 @@ class TwoWheelTask:
             drawn["push"] = self.pushes.floor_from_uniforms(np.zeros(count, dtype=np.int64),
                                                             uniforms[:, push_from:width], self.dt)
         if self.goal == "path":
-            return TwoWheelEpisodes(start, path=self.path.from_uniforms(uniforms[:, start_width:bias_from],
-                                                                       self.duration), **drawn)
+            path_uniforms = uniforms[:, start_width:bias_from]
+            path = self.path.from_uniforms(path_uniforms, self.duration) if build_paths else None
+            return TwoWheelEpisodes(start, path=path, path_uniforms=path_uniforms, **drawn)
         speed, yaw_rate = self.commands
         middle = start_width + speed.draws
         return TwoWheelEpisodes(start, speed.from_uniforms(uniforms[:, start_width:middle], self.dt),

@@ -47,11 +47,12 @@ class TwoWheelVectorEnv(VectorEnv):
     their action then ignored), with new draws. ``info`` is a dict of arrays
     with the single env's keys.
 
-    * ``backend``: ``"numpy"`` steps the motors and the mechanics on arrays;
-      ``"numba"`` runs the same functions compiled, in parallel over the cores
+    * ``backend``: ``"numpy"`` runs the step sequence on arrays; ``"numba"``
+      runs the same functions compiled, in parallel over the cores, in two calls
+      a step (the motors and the mechanics; then the new episodes' paths, the
+      task's errors, the reward and the observation), with the draws in between
       (:mod:`segway_gym.envs.two_wheel_kernels`, needs ``segway-gym[fast]``);
       ``"auto"`` (default) takes numba when it is installed and ``num_envs >= 256``.
-      The task's errors, the reward and the observation are numpy's in both.
       Both give the same numbers, to 1e-12 (numba's sine is
       :mod:`segway_gym.sim.trig`'s, within 2 ulp of numpy's).
     * ``num_threads``: the numba backend's threads, ``"auto"`` (default: chosen
@@ -89,7 +90,8 @@ class TwoWheelVectorEnv(VectorEnv):
         n = self.num_envs
         self._machines = task.machine_array(n)  # (len(TWO_WHEEL_FIELDS), n): each env's machine of its episode
         self._machine_rows = task.machine.rows
-        self._nominal_column = self._machines[:, :1].copy()  # the numba kernel's one machine for all
+        self._nominal = TwoWheelParamsTuple(*(float(v) for v in self._machines[:, 0]))  # the kernels' shared one
+        self._weights = task.weights.as_tuple()
         self._machine = two_wheel.model(task.params)  # arrays per env once param_ranges draws the machines
         self._max_torque = task.params.max_torque
         self._state: np.ndarray | None = None  # (7, n)
@@ -112,6 +114,8 @@ class TwoWheelVectorEnv(VectorEnv):
         self._scored = np.zeros((2, n))  # the commands each step is scored against
         self._index = np.zeros(n, dtype=np.int64)  # each env's nearest path point (-1: a new episode's, unknown)
         self._window = task.path.window(task.dt)
+        self._ahead = np.zeros((n, 2 * len(task.path.lookahead)))  # the compiled pass's lookahead points
+        self._new_paths = None  # (envs, uniforms) of the paths the compiled pass builds next
         self._lookahead_steps = task.path.lookahead_steps
         self._prev_done = np.zeros(n, dtype=bool)
         self._warned_divergence = False
@@ -155,14 +159,18 @@ class TwoWheelVectorEnv(VectorEnv):
             self._state = np.zeros((7, self.num_envs))
         index = np.flatnonzero(mask)
         self._begin_episodes(index, start)
-        obs, _, _, info = self._observe(np.zeros((2, self.num_envs)))
+        if self._threads is not None:
+            obs, _, _, info = self._observe_compiled(np.zeros((2, self.num_envs)), index, None)
+        else:
+            obs, _, _, info = self._observe(np.zeros((2, self.num_envs)))
         if self.task.machine.enabled:
             info[PARAMS_INFO] = self.machines
         return obs, info
 
     def _begin_episodes(self, index: np.ndarray, start: np.ndarray | None) -> None:
         """New episodes for the envs of ``index``, from the task's draws (starts drawn unless given)."""
-        episodes = self.task.sample_episodes(self.np_random, len(index), start)
+        compiled = self._threads is not None
+        episodes = self.task.sample_episodes(self.np_random, len(index), start, build_paths=not compiled)
         self._state[:, index] = episodes.start.T
         self._torques[:, index] = 0.0
         self._force[:, index] = 0.0
@@ -171,7 +179,8 @@ class TwoWheelVectorEnv(VectorEnv):
             self._tilt_bias[index] = episodes.tilt_bias
         if episodes.machine is not None:
             self._machines[np.ix_(self._machine_rows, index)] = episodes.machine
-            self._machine = two_wheel.model(TwoWheelParamsTuple(*self._machines))
+            if not compiled:  # the kernels build each env's machine from its column
+                self._machine = two_wheel.model(TwoWheelParamsTuple(*self._machines))
             self._max_torque = self._machines[TWO_WHEEL_FIELDS.index("max_torque")]
         if episodes.push is not None:
             for array, values in zip(self._push, episodes.push, strict=True):
@@ -184,7 +193,10 @@ class TwoWheelVectorEnv(VectorEnv):
                     array[:, index] = values
                 self._references[k, index] = self._scored[k, index] = schedule[1][0]
         else:
-            self._path[index] = episodes.path
+            if compiled:
+                self._new_paths = index, episodes.path_uniforms
+            else:
+                self._path[index] = episodes.path
             self._index[index] = -1  # the next search is over the whole path (see _observe)
         for i in index[index < len(self._trails)]:
             self._trails[i] = []
@@ -217,12 +229,13 @@ class TwoWheelVectorEnv(VectorEnv):
         commanded = history[task.action_delay]
         if self._threads is not None:
             self._threads.begin()
+            lag = task.motor_time_constant > 0
             with self._threads.timed():  # in place; the same step as the numpy branch's, compiled
                 _kernels().mechanics(self._state, self._torques, commanded,
-                                     self._machines if task.machine.enabled else self._nominal_column,
-                                     self._torque_noise, task.torque_noise,
-                                     self._force if task.pushes.enabled else None, task.motor_time_constant,
-                                     task.dt, task.substeps)
+                                     self._machines if task.machine.enabled else None, self._nominal,
+                                     self._torque_noise if task.torque_noise > 0 else None, task.torque_noise,
+                                     self._force if task.pushes.enabled else None,
+                                     task.motor_time_constant if lag else None, task.dt, task.substeps)
         else:
             push = (self._force[0], self._force[1]) if task.pushes.enabled else (0.0, 0.0)  # no array work without
             with np.errstate(all="ignore"):
@@ -245,9 +258,12 @@ class TwoWheelVectorEnv(VectorEnv):
         if index is not None:
             self._begin_episodes(index, None)
             a[:, index] = 0.0
-        obs, reward, terminated, info = self._observe(a)
+        if self._threads is not None:  # the torques that acted, unless the lagging motors' pass wrote them
+            obs, reward, terminated, info = self._observe_compiled(a, index, None if lag else commanded)
+        else:
+            obs, reward, terminated, info = self._observe(a)
         if self._threads is not None:
-            self._threads.end()  # learns from the compiled passes' time: the mechanics and the path search
+            self._threads.end()  # learns from the compiled passes' time
         truncated = self._steps >= self.max_episode_steps
         if index is not None:
             reward[index] = 0.0
@@ -263,16 +279,11 @@ class TwoWheelVectorEnv(VectorEnv):
         """(obs, reward, terminated, info) of the current states under the clipped actions ``a`` (2, n)."""
         task, n = self.task, self.num_envs
         state = tuple(self._state)
+        progress = None
         with np.errstate(all="ignore"):
             if self._riding:
                 errors = (state[4] - self._scored[0], state[5] - self._scored[1], np.zeros(n), np.zeros(n))
                 shown = self._references.T
-            elif self._threads is not None:
-                cross, heading, progress = np.empty(n), np.empty(n), np.empty(n)
-                ahead = np.empty((n, 2 * len(task.path.lookahead)))
-                with self._threads.timed():
-                    _kernels().follow(self._path, self._index, self._state, *self._window, self._lookahead_steps,
-                                      task.path.path_spacing, cross, heading, progress, ahead)
             else:
                 new = self._index < 0
                 if new.any():  # new episodes: the nearest point of the whole path
@@ -298,6 +309,40 @@ class TwoWheelVectorEnv(VectorEnv):
             if not self._riding:
                 values[terminated, 5] = [in_bounds(v, np.pi) for v in values[terminated, 5].tolist()]
         obs[:] = values
+        return obs, earned[8], terminated, self._info(earned, progress)
+
+    def _observe_compiled(self, a: np.ndarray, restart: np.ndarray | None, commanded: np.ndarray | None):
+        """:meth:`_observe` in one compiled pass (:func:`segway_gym.envs.two_wheel_kernels.observe`), which also
+        builds the paths of the new episodes of ``restart`` and, given the ``commanded`` actions, writes the
+        torques of a step without motor lag."""
+        task, n = self.task, self.num_envs
+        if task.noisy_components:  # drawn where the numpy backend draws them: after the new episodes'
+            columns = list(task.noisy_components)
+            self._sensor_noise[:, columns] = self.np_random.standard_normal((n, len(columns)))
+        obs = np.empty((n, self.single_observation_space.shape[0]), dtype=np.float32)
+        terms, reward, energy = np.empty((8, n)), np.empty(n), np.empty(n)
+        terminated = np.empty(n, dtype=bool)
+        progress = None if self._riding else np.empty(n)
+        new_paths, self._new_paths = self._new_paths, None
+        path = task.path
+        with np.errstate(all="ignore"), self._threads.timed():
+            _kernels().observe(
+                self._state, a, self._machines if task.machine.enabled else None, self._nominal, self._weights,
+                task.tilt_limit, task.path_limit, self._scored if self._riding else None,
+                self._references if self._riding else None, None if self._riding else self._path,
+                self._index, restart if restart is not None and len(restart) else None,
+                None if new_paths is None else np.ascontiguousarray(new_paths[1]),
+                (path.max_curvature, *path.path_wavelength), self._window, self._lookahead_steps, path.path_spacing,
+                path.path_speed, self._ahead, commanded, self._torque_noise if task.torque_noise > 0 else None,
+                task.torque_noise, self._torques, self._tilt_bias if task.tilt_bias > 0 else None,
+                self._sensor_noise if task.noisy_components else None, tuple(task.obs_noise), self._history,
+                task.observe_actions, obs, terms, reward, energy, terminated, progress)
+        return obs, reward, terminated, self._info((*terms, reward, energy), progress)
+
+    def _info(self, earned, progress) -> dict:
+        """The step's info from :func:`~segway_gym.envs.two_wheel_step.outcome`'s ten values ``earned`` (and the
+        path's ``progress``), warning once if a state diverged."""
+        task = self.task
         if not self._warned_divergence and not np.isfinite(earned[9]).all():
             self._warned_divergence = True
             warn_diverged()
@@ -307,7 +352,7 @@ class TwoWheelVectorEnv(VectorEnv):
             info["speed_command"], info["yaw_rate_command"] = self._scored[0].copy(), self._scored[1].copy()
         else:
             info["progress"] = progress
-        return obs, earned[8], terminated, info
+        return info
 
     def render(self):
         """An rgb_array frame: the env itself for num_envs == 1, else a grid of the first (up to 16)."""

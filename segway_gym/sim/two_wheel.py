@@ -284,6 +284,8 @@ def rk4_stages(state, left_start, left_mid, left_end, right_start, right_mid, ri
 def integrate(state, left_torque, right_torque, dt, substeps, machine: TwoWheelModel, sin=math.sin, cos=math.cos,
               push_x=0.0, push_y=0.0):
     """``substeps`` RK4 steps of dt/substeps each, torques and push held."""
+    if substeps == 1:  # no inner loop: the compiled batch's physics loop can then be vectorised
+        return rk4_step(state, left_torque, right_torque, dt, machine, sin, cos, push_x, push_y)
     h = dt / substeps
     for _ in range(substeps):
         state = rk4_step(state, left_torque, right_torque, h, machine, sin, cos, push_x, push_y)
