@@ -25,7 +25,7 @@ backend draws them):
   (:func:`~segway_gym.envs.two_wheel_step.sense`) and the observation row.
 
 Needs ``pip install "segway-gym[fast]"``. Compiling a variant (by the task and
-the models that are on) takes 15-40 s on first use, then it loads from numba's
+the models that are on) takes 30-90 s on first use, then it loads from numba's
 on-disk cache; the kernels close over a digest of the modules they compile in,
 so that editing them recompiles them (see :mod:`segway_gym.envs.kernels`).
 """
@@ -107,6 +107,7 @@ def _sines(x):
 @numba.njit(inline="always")
 def _cosines(x):
     return _elementwise(cos, x)
+
 
 SOURCES_DIGEST = hashlib.sha256(b"".join(
     inspect.getsource(module).encode()
