@@ -692,6 +692,30 @@ def test_numpy_and_numba_backends_agree(case):
     np.testing.assert_array_equal(clone.step(action)[0], envs[1].step(action)[0])
 
 
+CACHE_PROBE = """
+import numpy as np
+from segway_gym import TwoWheelVectorEnv
+from segway_gym.envs import two_wheel_kernels as kernels
+env = TwoWheelVectorEnv(8, backend="numba", num_threads=1, goal="path", max_episode_steps=3)
+env.reset(seed=0)
+for _ in range(5):  # an end at step 3, then a restart with a new path
+    env.step(np.zeros((8, 2)))
+print(sum(sum(kernel.stats.cache_misses.values()) for kernel in (kernels.mechanics, kernels.observe,
+                                                                 kernels.build_paths)))
+"""
+
+
+def test_the_compiled_passes_load_from_numba_cache_in_a_new_process():
+    """A second process compiles nothing: a kernel whose cache key changed from process to process (a
+    dispatcher in a closure cell did) would cost every user a minute of compiling at every start."""
+    import subprocess
+    import sys
+
+    runs = [subprocess.run([sys.executable, "-c", CACHE_PROBE], capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    assert runs[1].stdout.split()[-1] == "0", runs[1].stdout + runs[1].stderr
+
+
 def test_the_batch_backend_is_chosen_and_checked():
     assert TwoWheelVectorEnv(4).backend == "numpy" and TwoWheelVectorEnv(256).backend == "numba"  # "auto"
     assert gym.make_vec("SegwayPath-v0", num_envs=2, backend="numba").unwrapped.backend == "numba"

@@ -91,7 +91,7 @@ sin, cos = kernels.sin, kernels.cos
 @numba.njit(inline="always")
 def _elementwise(function, x):
     """``function`` of each element of the array ``x``: trig's sine and cosine as the array functions that
-    :func:`~segway_gym.envs.paths.curve_into` takes (LLVM vectorises the loop)."""
+    :func:`~segway_gym.envs.paths.curve_into` takes (a loop LLVM vectorises)."""
     out = np.empty(x.shape)
     flat, values = out.reshape(-1), np.ascontiguousarray(x).reshape(-1)
     for k in range(flat.shape[0]):
@@ -116,18 +116,50 @@ SOURCES_DIGEST = hashlib.sha256(b"".join(
 """A digest of the modules the kernel compiles in; part of its cache key (:mod:`segway_gym.envs.kernels`)."""
 
 
-assert len(two_wheel.TWO_WHEEL_FIELDS) == 13, "machine_at reads the machine's fields one by one"
+MODEL_ROWS = len(physics.Model._fields) + len(two_wheel.TwoWheelModel._fields) - 1 + 1
+"""Rows of the kernels' machines array: the sagittal model's coefficients, the rest of the TwoWheelModel's,
+then the motor limit."""
+assert MODEL_ROWS == 16, "model_at reads the model's coefficients one by one"
+
+
+def model_columns(machines):
+    """The (:data:`MODEL_ROWS`, count) array the kernels read each env's machine from (:func:`model_at`), for
+    the (len(TWO_WHEEL_FIELDS), count) ``machines``: :func:`~segway_gym.sim.two_wheel.model`'s coefficients,
+    computed once per episode rather than in every pass."""
+    params = two_wheel.TwoWheelParamsTuple(*machines)
+    machine = two_wheel.model(params)
+    return np.array([*machine.sagittal, *machine[1:], params.max_torque])
 
 
 @register_jitable
-def machine_at(machines, i):
-    """Env i's ``two_wheel.TwoWheelModel`` and motor limit (N·m) from the (13, N) machines (rows in
-    TwoWheelParams' field order)."""
-    params = two_wheel.TwoWheelParamsTuple(machines[0, i], machines[1, i], machines[2, i], machines[3, i],
-                                           machines[4, i], machines[5, i], machines[6, i], machines[7, i],
-                                           machines[8, i], machines[9, i], machines[10, i], machines[11, i],
-                                           machines[12, i])
-    return two_wheel.model(params), params.max_torque
+def model_at(models, i):
+    """Env i's ``two_wheel.TwoWheelModel`` and motor limit (N·m) from the :func:`model_columns` array."""
+    sagittal = physics.Model(models[0, i], models[1, i], models[2, i], models[3, i], models[4, i], models[5, i])
+    return two_wheel.TwoWheelModel(sagittal, models[6, i], models[7, i], models[8, i], models[9, i], models[10, i],
+                                   models[11, i], models[12, i], models[13, i], models[14, i]), models[15, i]
+
+
+def _path_kernel(digest: str):
+    """The compiled path builder, closed over ``digest`` (:data:`SOURCES_DIGEST`). Its own factory: a kernel
+    that held it in a closure cell would change its cache key in every process (numba keys on the cells)."""
+
+    @numba.njit(cache=True, fastmath={"contract"})
+    def build_paths(path, restart, uniforms, max_curvature, wavelength_low, wavelength_high, spacing):
+        """The paths (N, points, 3) of the envs of ``restart`` from their rows of ``uniforms``
+        (:func:`~segway_gym.envs.paths.curve_into`). Not a parallel loop: numba's parallel array analysis
+        does not follow the broadcasting of its array code."""
+        digest  # noqa: B018
+        for j in range(restart.shape[0]):
+            i = restart[j]
+            path[i, 0, 0] = 0.0
+            path[i, 0, 1] = 0.0
+            curve_into(path[i:i + 1], uniforms[j:j + 1], max_curvature, wavelength_low, wavelength_high, spacing,
+                       _sines, _cosines)
+
+    return build_paths
+
+
+build_paths = _path_kernel(SOURCES_DIGEST)
 
 
 def _kernel(digest: str):
@@ -139,8 +171,8 @@ def _kernel(digest: str):
         """Every env's :func:`~segway_gym.envs.two_wheel_step.actuate`, in place: ``state`` (7, N) moves over
         ``dt``.
 
-        ``commanded`` (2, N): the actions the motors obey (``action_delay`` steps old). ``machines`` (13, N)
-        gives each env its machine (rows in TwoWheelParams' field order), or None: ``nominal``, a
+        ``commanded`` (2, N): the actions the motors obey (``action_delay`` steps old). ``machines``
+        (:data:`MODEL_ROWS`, N, :func:`model_columns`) gives each env its machine, or None: ``nominal``, a
         ``TwoWheelParamsTuple`` of numbers, is every env's. ``noise`` (N, 2): standard normal draws, times
         ``torque_noise`` (N·m) on each wheel's command, or None. ``force`` (2, N): each env's push (N, floor
         axes), or None. ``time_constant`` (s): the motors' lag, or None for none; with it, ``torques`` (2, N)
@@ -149,7 +181,7 @@ def _kernel(digest: str):
         digest  # noqa: B018  (a closure cell: part of the cache key)
         for i in numba.prange(state.shape[1]):
             if machines is not None:
-                machine, max_torque = machine_at(machines, i)
+                machine, max_torque = model_at(machines, i)
             else:
                 machine, max_torque = two_wheel.model(nominal), nominal.max_torque
             if noise is not None:
@@ -180,19 +212,6 @@ def _kernel(digest: str):
             state[4, i] = moved[4]
             state[5, i] = moved[5]
             state[6, i] = moved[6]
-
-    @numba.njit(cache=True, fastmath={"contract"})
-    def build_paths(path, restart, uniforms, max_curvature, wavelength_low, wavelength_high, spacing):
-        """The paths (N, points, 3) of the envs of ``restart`` from their rows of ``uniforms``
-        (:func:`~segway_gym.envs.paths.curve_into`). Not a parallel loop: numba's parallel array analysis
-        does not follow the broadcasting of its array code."""
-        digest  # noqa: B018
-        for j in range(restart.shape[0]):
-            i = restart[j]
-            path[i, 0, 0] = 0.0
-            path[i, 0, 1] = 0.0
-            curve_into(path[i:i + 1], uniforms[j:j + 1], max_curvature, wavelength_low, wavelength_high, spacing,
-                       _sines, _cosines)
 
     @numba.njit(cache=True, parallel={"fusion": False}, fastmath={"contract"})
     def observe(state, actions, machines, nominal, weights, tilt_limit, path_limit, scored, references, path,
@@ -229,7 +248,7 @@ def _kernel(digest: str):
         for i in numba.prange(state.shape[1]):
             s = (state[0, i], state[1, i], state[2, i], state[3, i], state[4, i], state[5, i], state[6, i])
             if machines is not None:
-                machine, max_torque = machine_at(machines, i)
+                machine, max_torque = model_at(machines, i)
             else:
                 machine, max_torque = two_wheel.model(nominal), nominal.max_torque
             # Each optional array is used under a test of its own None-ness, which numba decides as it compiles.

@@ -91,6 +91,9 @@ class TwoWheelVectorEnv(VectorEnv):
         self._machines = task.machine_array(n)  # (len(TWO_WHEEL_FIELDS), n): each env's machine of its episode
         self._machine_rows = task.machine.rows
         self._nominal = TwoWheelParamsTuple(*(float(v) for v in self._machines[:, 0]))  # the kernels' shared one
+        # The kernels' drawn machines: each env's model coefficients (two_wheel_kernels.model_columns).
+        self._models = (_kernels().model_columns(self._machines) if self._threads is not None and task.machine.enabled
+                        else None)
         self._weights = task.weights.as_tuple()
         self._machine = two_wheel.model(task.params)  # arrays per env once param_ranges draws the machines
         self._max_torque = task.params.max_torque
@@ -179,7 +182,9 @@ class TwoWheelVectorEnv(VectorEnv):
             self._tilt_bias[index] = episodes.tilt_bias
         if episodes.machine is not None:
             self._machines[np.ix_(self._machine_rows, index)] = episodes.machine
-            if not compiled:  # the kernels build each env's machine from its column
+            if compiled:  # each env's model coefficients, once per episode
+                self._models[:, index] = _kernels().model_columns(self._machines[:, index])
+            else:
                 self._machine = two_wheel.model(TwoWheelParamsTuple(*self._machines))
             self._max_torque = self._machines[TWO_WHEEL_FIELDS.index("max_torque")]
         if episodes.push is not None:
@@ -232,7 +237,7 @@ class TwoWheelVectorEnv(VectorEnv):
             lag = task.motor_time_constant > 0
             with self._threads.timed():  # in place; the same step as the numpy branch's, compiled
                 _kernels().mechanics(self._state, self._torques, commanded,
-                                     self._machines if task.machine.enabled else None, self._nominal,
+                                     self._models, self._nominal,
                                      self._torque_noise if task.torque_noise > 0 else None, task.torque_noise,
                                      self._force if task.pushes.enabled else None,
                                      task.motor_time_constant if lag else None, task.dt, task.substeps)
@@ -327,7 +332,7 @@ class TwoWheelVectorEnv(VectorEnv):
         path = task.path
         with np.errstate(all="ignore"), self._threads.timed():
             _kernels().observe(
-                self._state, a, self._machines if task.machine.enabled else None, self._nominal, self._weights,
+                self._state, a, self._models, self._nominal, self._weights,
                 task.tilt_limit, task.path_limit, self._scored if self._riding else None,
                 self._references if self._riding else None, None if self._riding else self._path,
                 self._index, restart if restart is not None and len(restart) else None,
