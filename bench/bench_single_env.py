@@ -2,6 +2,8 @@
 
     python bench/bench_single_env.py [--rounds 9] [--steps 20000] [--env SegwayRobust-v0]
     python bench/bench_single_env.py --env SegwayPath-v0   # two-wheeled: the same small torque on each wheel
+    python bench/bench_single_env.py --env SegwayPath-v0 --backend numba   # its compiled step
+    python bench/bench_single_env.py --env SegwayPath-v0 --backend numba --busy   # beside a busy core
 
 Rounds alternate between the two envs so that machine noise hits both alike;
 the figure to quote is the median of the per-round ratios. Both envs step with
@@ -11,13 +13,20 @@ a fixed action and reset when an episode ends, as a training loop would.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import segway_gym  # noqa: F401  (registers Segway-v0)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_vector import spin  # noqa: E402
 
 
 def steps_per_second(env: gym.Env, action, steps: int, seed: int) -> float:
@@ -35,9 +44,14 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--env", default="Segway-v0", choices=segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS)
+    parser.add_argument("--backend", choices=("python", "numba"), help="a two-wheeled env's backend argument")
+    parser.add_argument("--busy", action="store_true", help="keep one core busy with a spinning process meanwhile")
     args = parser.parse_args()
+    if args.busy:
+        neighbour = multiprocessing.Process(target=spin, args=(max(os.sched_getaffinity(0)),), daemon=True)
+        neighbour.start()
 
-    segway = gym.make(args.env)
+    segway = gym.make(args.env, **({} if args.backend is None else {"backend": args.backend}))
     cartpole = gym.make("CartPole-v1")
     # A small constant torque: the Segway falls and resets now and then, like CartPole does.
     segway_action = np.full(segway.action_space.shape, 0.05, dtype=np.float32)

@@ -28,10 +28,11 @@ PERFECT_IDS = tuple(env_id for env_id in IDS if "param_ranges" not in TWO_WHEEL_
 
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("env_id", IDS)
-def test_both_checkers_pass_without_a_warning(env_id):
-    gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
-    gym_check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
-    sb3_check_env(gym.make(env_id).unwrapped, warn=True)
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_both_checkers_pass_without_a_warning(env_id, backend):
+    gym_check_env(gym.make(env_id, backend=backend).unwrapped, skip_render_check=True)
+    gym_check_env(gym.make(env_id, render_mode="rgb_array", backend=backend).unwrapped)
+    sb3_check_env(gym.make(env_id, backend=backend).unwrapped, warn=True)
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -139,15 +140,18 @@ def _copy_episode(vec, i, env):
     env.reset(options={"state": vec.state[i]})
     if vec.task.goal == "ride":
         env._schedules = tuple((starts[:, i].tolist(), levels[:, i].tolist()) for starts, levels in vec._schedules)
-        env._references = tuple(float(v) for v in vec._references[:, i])
+        env._references, env._command_change = env._commands_at(0)
+        assert env._references == tuple(float(v) for v in vec._references[:, i])
     else:
         env._path = vec._path[i].copy()
+        env._path_rows = env._path.tolist()
         env._index = int(vec._index[i])
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_pickle_and_deepcopy_in_every_state(env_id):
-    env = gym.make(env_id, render_mode="rgb_array")
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_pickle_and_deepcopy_in_every_state(env_id, backend):
+    env = gym.make(env_id, render_mode="rgb_array", backend=backend)
     for stage in ("new", "reset", "mid", "ended"):
         if stage == "reset":
             env.reset(seed=1)
@@ -692,22 +696,65 @@ def test_numpy_and_numba_backends_agree(case):
     np.testing.assert_array_equal(clone.step(action)[0], envs[1].step(action)[0])
 
 
+@pytest.mark.parametrize("case", BACKEND_CASES)
+def test_the_single_envs_compiled_step_is_its_python_step(case):
+    """backend="numba" compiles the single env's step from the same functions (with libm's sine, as math's):
+    every state, observation, reward, end and info value the same to 1e-12 over 400 steps of wild actions,
+    through falls and resets (new paths, commands and machines); its clones step on alike."""
+    envs = [TwoWheelEnv(backend=backend, **BACKEND_CASES[case]) for backend in ("python", "numba")]
+    assert [env.backend for env in envs] == ["python", "numba"]
+    starts = [env.reset(seed=5) for env in envs]
+    np.testing.assert_array_equal(starts[0][0], starts[1][0])
+    ends = 0
+    for step, action in enumerate(np.random.default_rng(11).uniform(-1.5, 1.5, (400, 2))):
+        (o1, r1, te1, _, i1), (o2, r2, te2, _, i2) = (env.step(action) for env in envs)
+        np.testing.assert_allclose(envs[0].state, envs[1].state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-9)
+        assert abs(r1 - r2) <= 1e-12 and te1 == te2 and set(i1) == set(i2)
+        for key in i1:
+            np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
+        if te1:
+            ends += 1
+            resets = [env.reset() for env in envs]
+            np.testing.assert_allclose(resets[0][0], resets[1][0], rtol=1e-6, atol=1e-9)
+            if envs[0].path is not None:
+                np.testing.assert_allclose(envs[0].path, envs[1].path, rtol=0, atol=1e-12)
+        if step == 200:
+            for clone in (pickle.loads(pickle.dumps(envs[1])), copy.deepcopy(envs[1])):
+                assert clone.backend == "numba"
+                np.testing.assert_array_equal(clone.step(action)[0], copy.deepcopy(envs[1]).step(action)[0])
+    assert ends >= 5
+
+
+def test_the_single_env_backend_is_checked():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        TwoWheelEnv(backend="numpy")  # the batch's name: a single env steps in Python floats or compiled
+    env = gym.make("SegwayPath-v0", backend="numba")
+    assert env.unwrapped.backend == "numba" and env.unwrapped.task == gym.make("SegwayPath-v0").unwrapped.task
+
+
 CACHE_PROBE = """
 import numpy as np
-from segway_gym import TwoWheelVectorEnv
+from segway_gym import TwoWheelEnv, TwoWheelVectorEnv
 from segway_gym.envs import two_wheel_kernels as kernels
 env = TwoWheelVectorEnv(8, backend="numba", num_threads=1, goal="path", max_episode_steps=3)
 env.reset(seed=0)
 for _ in range(5):  # an end at step 3, then a restart with a new path
     env.step(np.zeros((8, 2)))
+for goal in ("path", "ride"):  # the single env's compiled step
+    single = TwoWheelEnv(goal=goal, backend="numba")
+    single.reset(seed=0)
+    single.step(np.zeros(2))
 print(sum(sum(kernel.stats.cache_misses.values()) for kernel in (kernels.mechanics, kernels.observe,
-                                                                 kernels.build_paths)))
+                                                                 kernels.build_paths, kernels.step_one,
+                                                                 kernels.search_path)))
 """
 
 
 def test_the_compiled_passes_load_from_numba_cache_in_a_new_process():
-    """A second process compiles nothing: a kernel whose cache key changed from process to process (a
-    dispatcher in a closure cell did) would cost every user a minute of compiling at every start."""
+    """A second process compiles nothing, the batch's passes nor the single env's step: a kernel whose cache
+    key changed from process to process (a dispatcher in a closure cell did) would cost every user a minute
+    of compiling at every start."""
     import subprocess
     import sys
 

@@ -130,6 +130,13 @@ def level_at(step, starts, levels):
     return np.take_along_axis(levels, segment[None], axis=0)[0]
 
 
+def next_start(step, starts) -> float:
+    """The first start after ``step`` of one episode's schedule (a list of starts, as :func:`level_at` bisects),
+    or infinity past its last: until then the level in force stays the same."""
+    following = bisect.bisect_right(starts, step)
+    return starts[following] if following < len(starts) else math.inf
+
+
 def next_reference(reference, step, schedule, max_change, minimum=min, maximum=max):
     """The reference at ``step``: the level the schedule ``(starts, levels)`` has in force then
     (:func:`level_at`), or ``max_change`` closer to it from ``reference`` (a ramp). Floats for one episode,

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.error import ResetNeeded
+from gymnasium.error import DependencyNotInstalled, ResetNeeded
 
 from segway_gym.envs import commands, paths
 from segway_gym.envs.actions import validate_vector
@@ -22,6 +23,28 @@ from segway_gym.sim.two_wheel import TwoWheelParams
 
 TRAIL_LENGTH = 2000
 """Floor positions the rendering keeps of the machine's trail (20 s at the default dt)."""
+
+BACKENDS = ("python", "numba")
+"""How :class:`TwoWheelEnv` steps: in Python floats, or by one compiled call (``backend``)."""
+
+
+def _kernels():
+    """:mod:`segway_gym.envs.two_wheel_kernels`, imported on use (it needs numba; a module attribute would not
+    pickle)."""
+    try:
+        from segway_gym.envs import two_wheel_kernels
+    except ImportError as error:
+        raise DependencyNotInstalled('backend="numba" needs numba: pip install "segway-gym[fast]"') from error
+    return two_wheel_kernels
+
+
+def _step_kernel():
+    return _kernels().step_one
+
+
+def _machine_columns(params: TwoWheelParams) -> np.ndarray:
+    """The compiled step's machine: ``params``' model coefficients as one env's column."""
+    return _kernels().model_columns(np.array(dataclasses.astuple(params))[:, None])
 
 
 class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -197,6 +220,13 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     from above with the path and the machine's trail, beside a side view of its
     pitch. Rendering needs ``pip install "segway-gym[render]"``.
 
+    ``backend``: ``"python"`` (default) steps in plain Python floats; ``"numba"``
+    runs the step's mechanics, path search and reward as one compiled call
+    (:func:`segway_gym.envs.two_wheel_kernels.step_one`, the same functions),
+    several times faster, equal to the Python step to float round-off. It needs
+    ``pip install "segway-gym[fast]"`` and compiles for 10-20 s on its first use
+    on a machine (then it loads from numba's cache).
+
     Every argument is validated; a bad value raises ``ValueError`` naming it, an
     unknown name ``TypeError``.
 
@@ -212,9 +242,13 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
-    def __init__(self, render_mode: str | None = None, **task_kwargs: Any):
+    def __init__(self, render_mode: str | None = None, backend: str = "python", **task_kwargs: Any):
         self.task = task = TwoWheelTask.from_kwargs(**task_kwargs)
         check_render_mode(render_mode, self.metadata["render_modes"])
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
+        self._kernel = _step_kernel() if backend == "numba" else None
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
         self.observation_space = task.observation_space()
@@ -230,15 +264,36 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         self._tilt_bias = 0.0
         self._schedules = None  # riding: the speed's and the yaw rate's (starts, levels)
         self._references = (0.0, 0.0)  # riding: the commands in force for the next step
+        self._command_change = math.inf  # riding: the next step at which a command changes
         self._path: np.ndarray | None = None  # (points, 3)
+        self._path_rows: list | None = None  # the same as lists, which the Python step searches
         self._index = 0  # the nearest path point
         self._window = task.path.window(task.dt)  # where the next one is searched, about it
         self._lookahead_steps = tuple(task.path.lookahead_steps.tolist())
+        self._noisy_components = task.noisy_components  # a property of the task that computes them
         self._progress = 0.0
         self._elapsed_steps = 0
         self._warned_divergence = False
         self._trail: deque = deque(maxlen=TRAIL_LENGTH)
         self._renderer = None
+        self._pushes_on = task.pushes.enabled
+        self._limits = (task.tilt_limit, task.path_limit)  # path_limit is a property that works it out
+        if self._kernel is not None:  # what the compiled step reads: arrays and plain tuples unbox fastest
+            self._machine_columns = _machine_columns(task.params)
+            self._lookahead_array = np.array(self._lookahead_steps, dtype=np.int64)
+            self._ahead = np.zeros(2 * len(task.path.lookahead))
+            self._constants = (task.torque_noise, task.motor_time_constant, task.dt, task.substeps,
+                               tuple(task.weights.as_tuple()), *task.path.window(task.dt), self._lookahead_array,
+                               task.path.path_spacing, task.path.path_speed, self._ahead)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_kernel"] = None  # a compiled function; looked up again on unpickling
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._kernel = _step_kernel() if self.backend == "numba" else None
 
     # Read-only views -----------------------------------------------------------------
     @property
@@ -266,21 +321,31 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         options = check_options(options, ("state",))
         start = self.task.validate_start(options["state"])[None] if "state" in options else None
         # The same draws, in the same order, as a batch of one (TwoWheelVectorEnv).
-        episode = self.task.sample_episodes(self.np_random, 1, start)
+        episode = self.task.sample_episodes(self.np_random, 1, start, build_paths=self._kernel is None)
         self._state = tuple(float(v) for v in episode.start[0])
         if self._riding:
             # As lists: commands.level_at bisects them, faster than numpy on one env's few levels.
             self._schedules = tuple((schedule[0][:, 0].tolist(), schedule[1][:, 0].tolist())
                                     for schedule in (episode.speed_command, episode.yaw_rate_command))
-            self._references = tuple(float(levels[0]) for _, levels in self._schedules)
-        else:
+            self._references, self._command_change = self._commands_at(0)
+        elif self._kernel is None:
             self._path = episode.path[0]
+            self._path_rows = self._path.tolist()  # Python's loops index lists several times faster than arrays
             self._index, self._window = 0, (0, len(self._path))  # the first search: the whole path
+        else:  # the compiled backend builds the path as the compiled batch does
+            model = self.task.path
+            built = np.zeros((1, model.points(self.task.duration), 3))
+            _kernels().build_paths(built, np.zeros(1, dtype=np.int64), np.ascontiguousarray(episode.path_uniforms),
+                                   model.max_curvature, *model.path_wavelength, model.path_spacing)
+            self._path = built[0]
+            self._index, self._window = 0, (0, len(self._path))
         if episode.tilt_bias is not None:
             self._tilt_bias = float(episode.tilt_bias[0])
         if episode.machine is not None:
             self._params = self.task.machine_of(episode.machine[:, 0])
             self._machine = two_wheel.model(self._params)
+            if self._kernel is not None:
+                self._machine_columns = _machine_columns(self._params)
         if episode.push is not None:
             self._push = tuple(v[0].item() for v in episode.push)
         self._torques = self._force = (0.0, 0.0)
@@ -310,35 +375,33 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         left_command, right_command = history[task.action_delay]
         # The step's draws, in the batch's order: the torque noise, the next push, then the sensor's.
         noise = self.np_random.standard_normal(2).tolist() if task.torque_noise > 0 else (0.0, 0.0)
-        start, end, push_x, push_y = self._push
-        now = self._elapsed_steps
-        self._force = force = (push_at(now, start, end, push_x), push_at(now, start, end, push_y))
-        moving = (self._torques[0], self._torques[1], left_command, right_command, max_torque, *noise,
-                  task.torque_noise, *force, task.motor_time_constant, task.dt, task.substeps, self._machine)
-        try:
-            state, left, right = actuate(self._state, *moving, math.sin, math.cos, min, max)
-        except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
-            with np.errstate(all="ignore"):
-                state, left, right = actuate(tuple(np.float64(v) for v in self._state), *moving, np.sin, np.cos,
-                                             min, max)
-            state, left, right = tuple(float(v) for v in state), float(left), float(right)
-        if task.pushes.enabled and self._elapsed_steps + 1 == end:
-            self._push = tuple(v[0].item() for v in task.pushes.floor_schedule(self.np_random, np.array([end]),
-                                                                               task.dt))
+        if self._pushes_on:
+            start, end, push_x, push_y = self._push
+            now = self._elapsed_steps
+            self._force = force = (push_at(now, start, end, push_x), push_at(now, start, end, push_y))
+            if now + 1 == end:  # the next push, drawn as this one ends
+                self._push = tuple(v[0].item() for v in task.pushes.floor_schedule(self.np_random, np.array([end]),
+                                                                                   task.dt))
+        else:
+            force = self._force
+        scored = self._references
+        if self._kernel is None:
+            state, left, right, errors, extra, earned = self._advance(
+                left_command, right_command, max_torque, noise, force, left_action, right_action)
+        else:
+            path = self._path
+            state, left, right, errors, self._index, progress, earned = self._kernel(
+                self._state, *self._torques, left_command, right_command, *noise, *force, left_action, right_action,
+                scored, path, self._index, self._machine_columns, *self._constants)
+            if path is None:
+                extra = ()
+            else:
+                extra, self._progress = self._ahead.tolist(), progress
         self._state, self._torques = state, (left, right)
         self._elapsed_steps += 1
-        scored = self._references
-        errors, extra = self._errors(state)
-        try:
-            earned = outcome(state, *errors, left_action, right_action, task.weights, self._machine, math.cos, min)
-        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: NaN energy, as numpy gives
-            with np.errstate(all="ignore"):
-                earned = tuple(float(v) for v in outcome(state, *errors, left_action, right_action, task.weights,
-                                                         self._machine, np.cos, min))
-        terminated = bool(is_terminal(state[3], errors[2], task.tilt_limit, task.path_limit))
-        if self._riding:  # the commands of the next step, which the observation shows
-            self._references = tuple(commands.level_at(self._elapsed_steps, *schedule)
-                                     for schedule in self._schedules)
+        terminated = bool(is_terminal(state[3], errors[2], *self._limits))
+        if self._riding and self._elapsed_steps >= self._command_change:  # the next step's, which obs shows
+            self._references, self._command_change = self._commands_at(self._elapsed_steps)
         obs = self._observation(errors, extra, terminated)
         info = self._info(earned, scored)
         if terminated and not self._warned_divergence and not math.isfinite(earned[9]):
@@ -350,16 +413,49 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
                 self.render()
         return obs, earned[8], terminated, False, info
 
+    def _advance(self, left_command, right_command, max_torque, noise, force, left_action, right_action):
+        """The Python step's mechanics, task errors and earnings: ``(state, left torque, right torque, errors,
+        lookahead points, earned)``, what the compiled backend's one call returns."""
+        task = self.task
+        moving = (self._torques[0], self._torques[1], left_command, right_command, max_torque, *noise,
+                  task.torque_noise, *force, task.motor_time_constant, task.dt, task.substeps, self._machine)
+        try:
+            state, left, right = actuate(self._state, *moving, math.sin, math.cos, min, max)
+        except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
+            with np.errstate(all="ignore"):
+                state, left, right = actuate(tuple(np.float64(v) for v in self._state), *moving, np.sin, np.cos,
+                                             min, max)
+            state, left, right = tuple(float(v) for v in state), float(left), float(right)
+        errors, extra = self._errors(state)
+        try:
+            earned = outcome(state, *errors, left_action, right_action, task.weights, self._machine, math.cos, min)
+        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: NaN energy, as numpy gives
+            with np.errstate(all="ignore"):
+                earned = tuple(float(v) for v in outcome(state, *errors, left_action, right_action, task.weights,
+                                                         self._machine, np.cos, min))
+        return state, left, right, errors, extra, earned
+
     # The task ------------------------------------------------------------------------
+    def _commands_at(self, step: int):
+        """Riding: the commands in force at ``step`` and the step at which the next one begins."""
+        references = tuple(float(commands.level_at(step, *schedule)) for schedule in self._schedules)
+        return references, min(commands.next_start(step, starts) for starts, _ in self._schedules)
+
     def _errors(self, state):
         """``((speed error, yaw-rate error, cross-track, heading error), lookahead points)`` of ``state``."""
         if self._riding:
             return (state[4] - self._references[0], state[5] - self._references[1], 0.0, 0.0), ()
+        model = self.task.path
+        if self._kernel is not None:  # a new episode's search of its whole path (a step searches in step_one)
+            self._index, cross, heading, self._progress = _kernels().search_path(
+                self._path, self._index, *state[:3], *self._window, self._lookahead_array, model.path_spacing,
+                self._ahead)
+            return (state[4] - model.path_speed, 0.0, cross, heading), self._ahead.tolist()
         try:
-            model = self.task.path
             ahead = [0.0] * (2 * len(model.lookahead))
             self._index, cross, heading, self._progress = paths.follow_into(
-                self._path, self._index, *state[:3], *self._window, self._lookahead_steps, model.path_spacing, ahead)
+                self._path_rows, self._index, *state[:3], *self._window, self._lookahead_steps, model.path_spacing,
+                ahead)
         except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: the batch's NaN errors
             with np.errstate(all="ignore"):
                 cross, heading, progress, ahead = paths.errors(self._path[None], np.array([self._index]),
@@ -370,14 +466,14 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
     def _observation(self, errors, extra, terminated: bool) -> np.ndarray:
         task = self.task
         noise = [0.0, 0.0, 0.0, 0.0]
-        if task.noisy_components:  # only the readings that have noise are drawn, as in the batch
-            for k, draw in zip(task.noisy_components, self.np_random.standard_normal(len(task.noisy_components)),
-                               strict=True):
-                noise[k] = float(draw)
-        sensors = list(sense(self._state, self._tilt_bias, noise, task.obs_noise))
-        shown = list(self._references) if self._riding else [errors[2], errors[3], *extra]
-        actions = [a for pair in self._history[:task.observe_actions] for a in pair]
-        values = sensors + shown + actions
+        noisy = self._noisy_components
+        if noisy:  # only the readings that have noise are drawn, as in the batch
+            for k, draw in zip(noisy, self.np_random.standard_normal(len(noisy)).tolist(), strict=True):
+                noise[k] = draw
+        shown = self._references if self._riding else (errors[2], errors[3], *extra)
+        values = [*sense(self._state, self._tilt_bias, noise, task.obs_noise), *shown]
+        for pair in self._history[:task.observe_actions]:
+            values += pair
         if terminated:
             values = [in_bounds(float(v), OBSERVATION_BOUND) for v in values]
             if not self._riding:
@@ -385,7 +481,7 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.array(values, dtype=np.float32)
 
     def _info(self, earned, scored) -> dict[str, float]:
-        info = step_info(earned, *self._torques, self._force if self.task.pushes.enabled else None)
+        info = step_info(earned, *self._torques, self._force if self._pushes_on else None)
         if self._riding:
             info["speed_command"], info["yaw_rate_command"] = scored
         else:

@@ -24,6 +24,15 @@ backend draws them):
   the termination, the applied torques, the sensors' reading
   (:func:`~segway_gym.envs.two_wheel_step.sense`) and the observation row.
 
+The single env's ``backend="numba"`` has a kernel of its own, :func:`step_one`:
+one env's :func:`~segway_gym.envs.two_wheel_step.actuate`, task errors and
+:func:`~segway_gym.envs.two_wheel_step.outcome` in one call, with libm's sine
+and cosine (``math``'s, which the Python step calls) and no parallel loop; the
+env keeps the draws, the observation and the info in Python, and a new
+episode's path comes from :func:`build_paths` and :func:`search_path`. Its
+arguments are plain tuples and arrays: numba unboxes a named tuple ten times
+slower, which the step would pay every call.
+
 Needs ``pip install "segway-gym[fast]"``. Compiling a variant (by the task and
 the models that are on) takes 30-90 s on first use, then it loads from numba's
 on-disk cache; the kernels close over a digest of the modules they compile in,
@@ -320,3 +329,76 @@ def _kernel(digest: str):
 
 
 mechanics, observe = _kernel(SOURCES_DIGEST)
+
+
+@numba.njit(inline="always")
+def _libm_sin(x):
+    return math.sin(x)
+
+
+@numba.njit(inline="always")
+def _libm_cos(x):
+    return math.cos(x)
+
+
+@numba.njit(inline="always")
+def _weights(values):
+    """The ``TwoWheelWeightsTuple`` of the plain tuple ``values`` (numba unboxes a named tuple argument about
+    ten times slower than a plain one)."""
+    return two_wheel_task.TwoWheelWeightsTuple(values[0], values[1], values[2], values[3], values[4], values[5],
+                                               values[6], values[7], values[8])
+
+
+assert len(two_wheel_task.TWO_WHEEL_WEIGHT_FIELDS) == 9, "_weights reads the weights one by one"
+
+
+def _single_kernel(digest: str):
+    """The single env's compiled step, closed over ``digest`` (:data:`SOURCES_DIGEST`)."""
+
+    @numba.njit(cache=True)
+    def step_one(state, left_torque, right_torque, left_command, right_command, left_noise, right_noise, push_x,
+                 push_y, left_action, right_action, references, path, index, machine_columns, torque_noise,
+                 time_constant, dt, substeps, weight_values, low, high, lookahead_steps, path_spacing, path_speed,
+                 ahead):
+        """One :class:`~segway_gym.envs.TwoWheelEnv` step's :func:`~segway_gym.envs.two_wheel_step.actuate`, task
+        errors and :func:`~segway_gym.envs.two_wheel_step.outcome`, as the env's Python step computes them (with
+        libm's sine and cosine, as ``math``'s): ``(state, left torque, right torque, (speed error, yaw-rate error,
+        cross-track, heading error), index, progress, earned)``.
+
+        What changes every step comes first (the env passes the rest as one tuple): the state, the applied
+        torques, the motors' commands, their noise draws and the push (as :func:`~segway_gym.envs.two_wheel_step.
+        actuate` takes them), the clipped actions, the riding commands ``references`` (a pair), the path (points,
+        3) or None (riding), searched from ``index`` (:func:`~segway_gym.envs.paths.follow_into`), and the
+        machine (:func:`model_columns`, one column). Then the task's: ``torque_noise``, ``time_constant``, ``dt``,
+        ``substeps``, the weights as a plain tuple, the search window ``low`` to ``high``, ``lookahead_steps``,
+        ``path_spacing``, ``path_speed`` and ``ahead``, which receives the lookahead points.
+        """
+        digest  # noqa: B018  (a closure cell: part of the cache key)
+        machine, max_torque = model_at(machine_columns, 0)
+        weights = _weights(weight_values)
+        moved, left, right = actuate(state, left_torque, right_torque, left_command, right_command, max_torque,
+                                     left_noise, right_noise, torque_noise, push_x, push_y, time_constant, dt,
+                                     substeps, machine, _libm_sin, _libm_cos, min, max)
+        errors = (moved[4] - references[0], moved[5] - references[1], 0.0, 0.0)
+        progress = 0.0
+        if path is not None:
+            index, cross_track, heading_error, progress = follow_into(
+                path, index, moved[0], moved[1], moved[2], low, high, lookahead_steps, path_spacing, ahead, _libm_cos,
+                _libm_sin)
+            errors = (moved[4] - path_speed, 0.0, cross_track, heading_error)
+        earned = outcome(moved, errors[0], errors[1], errors[2], errors[3], left_action, right_action, weights,
+                         machine, _libm_cos, min)
+        return moved, left, right, errors, index, progress, earned
+
+    @numba.njit(cache=True)
+    def search_path(path, index, x, y, heading, low, high, lookahead_steps, path_spacing, ahead):
+        """:func:`~segway_gym.envs.paths.follow_into` with libm's sine and cosine: the single env's search of a
+        new episode's whole path."""
+        digest  # noqa: B018
+        return follow_into(path, index, x, y, heading, low, high, lookahead_steps, path_spacing, ahead, _libm_cos,
+                           _libm_sin)
+
+    return step_one, search_path
+
+
+step_one, search_path = _single_kernel(SOURCES_DIGEST)
