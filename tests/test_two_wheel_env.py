@@ -419,7 +419,8 @@ def test_a_two_wheeled_run_config_is_checked_before_anything_trains():
 
     config = new_config("ppo", "SegwayPath-v0", ["path_speed:1.5"], 0, "batched", "cpu", 1, None, [])
     assert task_kwargs(config)["goal"] == "path" and task_kwargs(config)["path_speed"] == 1.5
-    assert config["hyperparams"]["train_env_kwargs"] == {"alive_bonus": 3.0, "max_cost": 3.0}
+    assert config["hyperparams"]["train_env_kwargs"] == {"alive_bonus": 3.0, "max_cost": 3.0,
+                                                         "cross_track_weight": 30.0, "heading_weight": 2.0}
     with pytest.raises(ConfigError, match="path_speed"):
         new_config("ppo", "SegwayPath-v0", ["path_speed:-1"], 0, "batched", "cpu", 1, None, [])
     with pytest.raises(ConfigError, match="eval_roa"):

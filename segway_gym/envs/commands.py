@@ -130,11 +130,18 @@ def level_at(step, starts, levels):
     return np.take_along_axis(levels, segment[None], axis=0)[0]
 
 
-def next_start(step, starts) -> float:
-    """The first start after ``step`` of one episode's schedule (a list of starts, as :func:`level_at` bisects),
-    or infinity past its last: until then the level in force stays the same."""
-    following = bisect.bisect_right(starts, step)
-    return starts[following] if following < len(starts) else math.inf
+NEVER = np.iinfo(np.int64).max
+"""The batch's :func:`next_start` past a schedule's last start."""
+
+
+def next_start(step, starts):
+    """The first start after ``step`` of a schedule's ``starts``, or never (infinity; :data:`NEVER` for a batch)
+    past its last: until then the level in force stays the same. One episode's starts as a list (bisected, as
+    :func:`level_at` does), or (segments, N) integer starts with ``step`` (N,) for a batch."""
+    if isinstance(starts, list):
+        following = bisect.bisect_right(starts, step)
+        return starts[following] if following < len(starts) else math.inf
+    return np.where(starts > step, starts, NEVER).min(axis=0)
 
 
 def next_reference(reference, step, schedule, max_change, minimum=min, maximum=max):

@@ -115,6 +115,7 @@ class TwoWheelVectorEnv(VectorEnv):
             self._path = np.zeros((n, task.path.points(task.duration), 3))
         self._references = np.zeros((2, n))  # the commands shown (riding)
         self._scored = np.zeros((2, n))  # the commands each step is scored against
+        self._command_change = np.zeros(n, dtype=np.int64)  # riding: the next step a command of each env changes
         self._index = np.zeros(n, dtype=np.int64)  # each env's nearest path point (-1: a new episode's, unknown)
         self._window = task.path.window(task.dt)
         self._ahead = np.zeros((n, 2 * len(task.path.lookahead)))  # the compiled pass's lookahead points
@@ -197,6 +198,8 @@ class TwoWheelVectorEnv(VectorEnv):
                 for array, values in zip(self._schedules[k], schedule, strict=True):
                     array[:, index] = values
                 self._references[k, index] = self._scored[k, index] = schedule[1][0]
+            self._command_change[index] = np.minimum(commands.next_start(0, episodes.speed_command[0]),
+                                                     commands.next_start(0, episodes.yaw_rate_command[0]))
         else:
             if compiled:
                 self._new_paths = index, episodes.path_uniforms
@@ -258,8 +261,15 @@ class TwoWheelVectorEnv(VectorEnv):
         self._steps += 1
         if self._riding:
             self._scored[:] = self._references
-            for k in range(2):
-                self._references[k] = commands.level_at(self._steps, *self._schedules[k])
+            changing = np.flatnonzero(self._steps >= self._command_change)  # only where a command changes now
+            if len(changing):
+                steps = self._steps[changing]
+                starts = [self._schedules[k][0][:, changing] for k in range(2)]
+                for k in range(2):
+                    self._references[k, changing] = commands.level_at(steps, starts[k],
+                                                                      self._schedules[k][1][:, changing])
+                self._command_change[changing] = np.minimum(commands.next_start(steps, starts[0]),
+                                                            commands.next_start(steps, starts[1]))
         if index is not None:
             self._begin_episodes(index, None)
             a[:, index] = 0.0

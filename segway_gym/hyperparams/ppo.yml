@@ -80,7 +80,7 @@ SegwayVelocity-v0:
 # mirror also swaps the two wheels), no wrappers (the batch takes none), full 10 s episodes, raw
 # observations. A first configuration, not tuned: docs/riding.md has what it reaches.
 SegwayTurn-v0: &two_wheel
-  n_timesteps: 1.0e+6
+  n_timesteps: 2.0e+6  # riding's; the path's is 1M (below). At 1M riding's seeds 3-5 reached 97/100/99%.
   n_envs: 16
   policy: MlpPolicy
   normalize: false
@@ -97,10 +97,12 @@ SegwayTurn-v0: &two_wheel
 
 SegwayPath-v0:
   <<: *two_wheel
+  n_timesteps: 1.0e+6
 
 # The path's configuration on the robust machine, untuned: the disturbances are the task's.
 SegwayPathRobust-v0:
   <<: *two_wheel
+  n_timesteps: 1.0e+6
 
 train.py:
   # Training starts twice as wide in tilt and tilt rate as the task's (±0.2 rad, ±0.2 rad/s): the
@@ -115,10 +117,17 @@ train.py:
   # Three times the alive bonus and the cost cap in training, as for SegwayGoto-v0: at the start the
   # speed error alone (1 m/s) costs the task's cap, so with the task's reward staying up earned nothing
   # until the machine was moving, and PPO did not learn to balance in 170k steps (seed 0).
-  SegwayTurn-v0: &two_wheel_training
-    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0}
-  SegwayPath-v0: *two_wheel_training
-  SegwayPathRobust-v0: *two_wheel_training
+  # On top of that each task's own error weighs more in training than in the score: the task's weights
+  # price 5 cm off the path at 0.0025 and 0.1 rad/s of yaw-rate error at 0.005 a step, too little to
+  # learn from: with the task's weights, seeds 3-5 followed the path at 4.2-5.6 cm rms (LQR 4.4 cm) and
+  # rode at 0.10-0.16 rad/s of yaw-rate error (LQR 0.038). On seed 0, which only tuning uses, 30x the
+  # cross-track weight and 4x the heading weight followed at 3.5 cm, and 6x the yaw-rate weight with
+  # 2M steps rode at 0.068 rad/s with 99% success (docs/riding.md has the untuned seeds).
+  SegwayTurn-v0:
+    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, yaw_rate_weight: 3.0}
+  SegwayPath-v0: &path_training
+    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, cross_track_weight: 30.0, heading_weight: 2.0}
+  SegwayPathRobust-v0: *path_training
 
 # tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a
 # hyperparameter, a key inside a mapping (policy_kwargs.log_std_init), or an argument of an
@@ -139,14 +148,25 @@ search:
     env_wrapper.ShapedReward.velocity_weight: {low: 0.03, high: 1.0, log: true}
   # Wide enough to hold the hand-tuned configuration that SegwayRobust-v0 still uses, too.
   SegwayRobust-v0: *ppo_search
-  # The two-wheeled envs have no wrappers to shape; the space is the algorithm's own.
-  SegwayTurn-v0: &ppo_two_wheel_search
-    learning_rate: {low: 3.0e-4, high: 3.0e-3, log: true, schedule: linear}
-    n_steps: {choices: [128, 256, 512]}
-    batch_size: {choices: [128, 256, 512]}
-    n_epochs: {choices: [5, 10, 20]}
-    gamma: {choices: [0.98, 0.99, 0.995]}
-    gae_lambda: {low: 0.9, high: 0.99}
-    policy_kwargs.log_std_init: {low: -1.5, high: 0.0}
-  SegwayPath-v0: *ppo_two_wheel_search
-  SegwayPathRobust-v0: *ppo_two_wheel_search
+  # The two-wheeled envs have no wrappers to shape; the space is the algorithm's own, and the weight of
+  # each task's own error in training (train.py's train_env_kwargs above).
+  SegwayTurn-v0:
+    learning_rate: &two_wheel_learning_rate {low: 3.0e-4, high: 3.0e-3, log: true, schedule: linear}
+    n_steps: &two_wheel_n_steps {choices: [128, 256, 512]}
+    batch_size: &two_wheel_batch_size {choices: [128, 256, 512]}
+    n_epochs: &two_wheel_n_epochs {choices: [5, 10, 20]}
+    gamma: &two_wheel_gamma {choices: [0.98, 0.99, 0.995]}
+    gae_lambda: &two_wheel_gae_lambda {low: 0.9, high: 0.99}
+    policy_kwargs.log_std_init: &two_wheel_log_std {low: -1.5, high: 0.0}
+    train_env_kwargs.yaw_rate_weight: {low: 0.5, high: 10.0, log: true}
+  SegwayPath-v0: &ppo_path_search
+    learning_rate: *two_wheel_learning_rate
+    n_steps: *two_wheel_n_steps
+    batch_size: *two_wheel_batch_size
+    n_epochs: *two_wheel_n_epochs
+    gamma: *two_wheel_gamma
+    gae_lambda: *two_wheel_gae_lambda
+    policy_kwargs.log_std_init: *two_wheel_log_std
+    train_env_kwargs.cross_track_weight: {low: 3.0, high: 100.0, log: true}
+    train_env_kwargs.heading_weight: {low: 0.5, high: 5.0, log: true}
+  SegwayPathRobust-v0: *ppo_path_search
