@@ -747,7 +747,7 @@ for goal in ("path", "ride"):  # the single env's compiled step
     single.reset(seed=0)
     single.step(np.zeros(2))
 print(sum(sum(kernel.stats.cache_misses.values()) for kernel in (kernels.mechanics, kernels.observe,
-                                                                 kernels.build_paths, kernels.step_one,
+                                                                 kernels.build_path, kernels.step_one,
                                                                  kernels.search_path)))
 """
 

@@ -335,8 +335,8 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         else:  # the compiled backend builds the path as the compiled batch does
             model = self.task.path
             built = np.zeros((1, model.points(self.task.duration), 3))
-            _kernels().build_paths(built, np.zeros(1, dtype=np.int64), np.ascontiguousarray(episode.path_uniforms),
-                                   model.max_curvature, *model.path_wavelength, model.path_spacing)
+            _kernels().build_path(built, np.ascontiguousarray(episode.path_uniforms), model.max_curvature,
+                                  *model.path_wavelength, model.path_spacing)
             self._path = built[0]
             self._index, self._window = 0, (0, len(self._path))
         if episode.tilt_bias is not None:

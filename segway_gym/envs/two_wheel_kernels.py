@@ -29,7 +29,7 @@ one env's :func:`~segway_gym.envs.two_wheel_step.actuate`, task errors and
 :func:`~segway_gym.envs.two_wheel_step.outcome` in one call, with libm's sine
 and cosine (``math``'s, which the Python step calls) and no parallel loop; the
 env keeps the draws, the observation and the info in Python, and a new
-episode's path comes from :func:`build_paths` and :func:`search_path`. Its
+episode's path comes from :func:`build_path` and :func:`search_path`. Its
 arguments are plain tuples and arrays: numba unboxes a named tuple ten times
 slower, which the step would pay every call.
 
@@ -153,22 +153,20 @@ def _path_kernel(digest: str):
     that held it in a closure cell would change its cache key in every process (numba keys on the cells)."""
 
     @numba.njit(cache=True, fastmath={"contract"})
-    def build_paths(path, restart, uniforms, max_curvature, wavelength_low, wavelength_high, spacing):
-        """The paths (N, points, 3) of the envs of ``restart`` from their rows of ``uniforms``
-        (:func:`~segway_gym.envs.paths.curve_into`). Not a parallel loop: numba's parallel array analysis
-        does not follow the broadcasting of its array code."""
+    def build_path(path, uniforms, max_curvature, wavelength_low, wavelength_high, spacing):
+        """One env's path, ``path`` (1, points, 3), from its (1, draws) ``uniforms``
+        (:func:`~segway_gym.envs.paths.curve_into`). Compiled on its own, not inlined: the batch calls it in a
+        parallel loop over the new episodes, and numba's parallel array analysis does not follow the
+        broadcasting of its array code."""
         digest  # noqa: B018
-        for j in range(restart.shape[0]):
-            i = restart[j]
-            path[i, 0, 0] = 0.0
-            path[i, 0, 1] = 0.0
-            curve_into(path[i:i + 1], uniforms[j:j + 1], max_curvature, wavelength_low, wavelength_high, spacing,
-                       _sines, _cosines)
+        path[0, 0, 0] = 0.0
+        path[0, 0, 1] = 0.0
+        curve_into(path, uniforms, max_curvature, wavelength_low, wavelength_high, spacing, _sines, _cosines)
 
-    return build_paths
+    return build_path
 
 
-build_paths = _path_kernel(SOURCES_DIGEST)
+build_path = _path_kernel(SOURCES_DIGEST)
 
 
 def _kernel(digest: str):
@@ -250,8 +248,10 @@ def _kernel(digest: str):
           the seven cost terms and the cost; ``reward``, ``energy``, ``terminated`` (N,).
         """
         digest  # noqa: B018
-        if path_uniforms is not None:
-            build_paths(path, restart, path_uniforms, curve[0], curve[1], curve[2], path_spacing)
+        if path_uniforms is not None:  # the new episodes' paths, a few microseconds each: in parallel too
+            for j in numba.prange(restart.shape[0]):
+                i = restart[j]
+                build_path(path[i:i + 1], path_uniforms[j:j + 1], curve[0], curve[1], curve[2], path_spacing)
         shown = 2 if path is None else 2 + ahead.shape[1]
         first_action = 4 + shown
         for i in numba.prange(state.shape[1]):

@@ -90,7 +90,13 @@ train.py:
   SegwayTurn-v0: &sac_two_wheel_training
     eval_freq: 10000
     train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0}  # as PPO's (ppo.yml explains why)
-  SegwayPath-v0: *sac_two_wheel_training
+  # The path as PPO trains it (ppo.yml), and 3x the speed weight: standing still then costs all of
+  # max_cost. On seed 0 (300k steps) SAC then rides instead of standing still, but slowly: 2.1 m in
+  # 10 s, 0.60x LQR's return (docs/riding.md). A starting point, not a result.
+  SegwayPath-v0:
+    eval_freq: 10000
+    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, cross_track_weight: 30.0, heading_weight: 2.0,
+                       speed_weight: 3.0}
 
 # tune.py's search space (see ppo.yml for the format), centred on the configuration above.
 search:
