@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import deque
 from typing import Any
@@ -44,7 +43,7 @@ def _step_kernel():
 
 def _machine_columns(params: TwoWheelParams) -> np.ndarray:
     """The compiled step's machine: ``params``' model coefficients as one env's column."""
-    return _kernels().model_columns(np.array(dataclasses.astuple(params))[:, None])
+    return _kernels().model_columns(np.array(params.values())[:, None])
 
 
 class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -87,9 +87,11 @@ train.py:
   SegwayVelocity-v0:
     eval_freq: 10000
     train_env_kwargs: {reset_noise: [0.1, 0.2, 0.1, 0.2]}
-  SegwayTurn-v0: &sac_two_wheel_training
+  # PPO's riding weights (ppo.yml explains why) and 3x the speed weight. On seed 0 SAC then balanced
+  # every evaluation episode from 40k steps on and earned 0.98x LQR's return at 160k (PPO: 0.90-0.94x).
+  SegwayTurn-v0:
     eval_freq: 10000
-    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0}  # as PPO's (ppo.yml explains why)
+    train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, yaw_rate_weight: 3.0, speed_weight: 3.0}
   # The path as PPO trains it (ppo.yml), and 3x the speed weight: standing still then costs all of
   # max_cost. On seed 0 (300k steps) SAC then rides instead of standing still, but slowly: 2.1 m in
   # 10 s, 0.60x LQR's return (docs/riding.md). A starting point, not a result.

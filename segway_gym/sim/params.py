@@ -7,6 +7,7 @@ on the project's physics page, ``docs/physics.md``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
@@ -47,7 +48,18 @@ class MachineParams:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
+        return dict(zip(self.field_names(), self.values(), strict=True))
+
+    def values(self) -> tuple[float, ...]:
+        """The fields' values, in order: ``dataclasses.astuple`` without its deep copy of each float (a reset
+        that draws a machine reads them)."""
+        return tuple(getattr(self, name) for name in self.field_names())
+
+    @classmethod
+    @functools.cache
+    def field_names(cls) -> tuple[str, ...]:
+        """The dataclass's field names, in order."""
+        return tuple(field.name for field in dataclasses.fields(cls))
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,7 +106,7 @@ class SegwayParams(MachineParams):
     """N·m: motor torque limit ``|u|`` <= max_torque; an action of ±1 applies it."""
 
     def as_tuple(self) -> ParamsTuple:
-        return ParamsTuple(*dataclasses.astuple(self))
+        return ParamsTuple(*self.values())
 
 
 PARAM_FIELDS = tuple(field.name for field in dataclasses.fields(SegwayParams))
