@@ -180,7 +180,7 @@ def _kernel(digest: str):
 
         ``commanded`` (2, N): the actions the motors obey (``action_delay`` steps old). ``machines``
         (:data:`MODEL_ROWS`, N, :func:`model_columns`) gives each env its machine, or None: ``nominal``, a
-        ``TwoWheelParamsTuple`` of numbers, is every env's. ``noise`` (N, 2): standard normal draws, times
+        ``TwoWheelParamsTuple`` of numbers, is every env's. ``noise`` (2, N): standard normal draws, times
         ``torque_noise`` (N·m) on each wheel's command, or None. ``force`` (2, N): each env's push (N, floor
         axes), or None. ``time_constant`` (s): the motors' lag, or None for none; with it, ``torques`` (2, N)
         holds the applied torques (N·m) and receives the new ones (without it, :func:`observe` writes them).
@@ -192,7 +192,7 @@ def _kernel(digest: str):
             else:
                 machine, max_torque = two_wheel.model(nominal), nominal.max_torque
             if noise is not None:
-                left_noise, right_noise = noise[i, 0], noise[i, 1]
+                left_noise, right_noise = noise[0, i], noise[1, i]
             else:
                 left_noise, right_noise = 0.0, 0.0
             if force is not None:
@@ -239,9 +239,9 @@ def _kernel(digest: str):
           ``window`` about the last (an index below 0, a new episode's, first searches the whole path);
           ``ahead`` (N, 2·lookaheads) receives the lookahead points, ``progress`` (N,) the arc length reached.
         * ``commanded`` (2, N), unless None (the motors lag, or a reset): ``torques`` (2, N) receives each
-          wheel's motor command (:func:`~segway_gym.sim.disturbances.motor_command`, with ``noise`` (N, 2) or
+          wheel's motor command (:func:`~segway_gym.sim.disturbances.motor_command`, with ``noise`` (2, N) or
           None, times ``torque_noise``), the torque that acted over the step; 0 for the envs of ``restart``.
-        * The sensors: ``tilt_bias`` (N,) or None, ``sensor_noise`` (N, 4) standard normals or None, times the
+        * The sensors: ``tilt_bias`` (N,) or None, ``sensor_noise`` (4, N) standard normals or None, times the
           four standard deviations ``obs_noise``; then the last ``observe_actions`` actions of ``history``
           (L, 2, N).
         * Out: ``obs`` (N, width) float32, clipped into the space where an episode ended; ``terms`` (8, N):
@@ -284,14 +284,14 @@ def _kernel(digest: str):
             terminated[i] = done
             if commanded is not None:
                 if noise is not None:
-                    left_noise, right_noise = noise[i, 0], noise[i, 1]
+                    left_noise, right_noise = noise[0, i], noise[1, i]
                 else:
                     left_noise, right_noise = 0.0, 0.0
                 torques[0, i] = motor_command(commanded[0, i], max_torque, left_noise, torque_noise, min, max)
                 torques[1, i] = motor_command(commanded[1, i], max_torque, right_noise, torque_noise, min, max)
             draws = (0.0, 0.0, 0.0, 0.0)
             if sensor_noise is not None:
-                draws = (sensor_noise[i, 0], sensor_noise[i, 1], sensor_noise[i, 2], sensor_noise[i, 3])
+                draws = (sensor_noise[0, i], sensor_noise[1, i], sensor_noise[2, i], sensor_noise[3, i])
             bias = tilt_bias[i] if tilt_bias is not None else 0.0
             reading = sense(s, bias, draws, obs_noise)
             row = obs[i]

@@ -103,8 +103,10 @@ class TwoWheelVectorEnv(VectorEnv):
         self._force = np.zeros((2, n))  # this step's push on each env (N, floor axes)
         self._history = np.zeros((task.history_length, 2, n))  # the last actions, most recent first
         self._tilt_bias = np.zeros(n)
-        self._torque_noise = np.zeros((n, 2))  # this step's standard normal draws
-        self._sensor_noise = np.zeros((n, 4))
+        # This step's standard normal draws, a row per wheel or reading: the compiled loops read them env by env,
+        # and rows of (n, 2) would interleave the two wheels, which kept the robust mechanics loop 4x slower.
+        self._torque_noise = np.zeros((2, n))
+        self._sensor_noise = np.zeros((4, n))
         self._steps = np.zeros(n, dtype=np.int64)
         if self._riding:
             segments = task.commands[0].segments, task.commands[1].segments
@@ -223,7 +225,7 @@ class TwoWheelVectorEnv(VectorEnv):
         # new episodes, then the sensors' noise.
         if task.torque_noise > 0:
             rows = np.arange(self.num_envs) if index is None else np.flatnonzero(~self._prev_done)
-            self._torque_noise[rows] = self.np_random.standard_normal((len(rows), 2))
+            self._torque_noise[:, rows] = self.np_random.standard_normal((len(rows), 2)).T
         next_pushes = None
         if task.pushes.enabled:
             start, end, push_x, push_y = self._push
@@ -248,8 +250,8 @@ class TwoWheelVectorEnv(VectorEnv):
             push = (self._force[0], self._force[1]) if task.pushes.enabled else (0.0, 0.0)  # no array work without
             with np.errstate(all="ignore"):
                 moved, left, right = actuate(tuple(self._state), self._torques[0], self._torques[1], commanded[0],
-                                             commanded[1], self._max_torque, self._torque_noise[:, 0],
-                                             self._torque_noise[:, 1], task.torque_noise, *push,
+                                             commanded[1], self._max_torque, self._torque_noise[0],
+                                             self._torque_noise[1], task.torque_noise, *push,
                                              task.motor_time_constant, task.dt, task.substeps, self._machine,
                                              np.sin, np.cos, np.minimum, np.maximum)
             self._state[:] = moved
@@ -314,8 +316,8 @@ class TwoWheelVectorEnv(VectorEnv):
         terminated = is_terminal(state[3], errors[2], task.tilt_limit, task.path_limit)
         if task.noisy_components:
             columns = list(task.noisy_components)
-            self._sensor_noise[:, columns] = self.np_random.standard_normal((n, len(columns)))
-        sensors = sense(state, self._tilt_bias, self._sensor_noise.T, task.obs_noise)
+            self._sensor_noise[columns] = self.np_random.standard_normal((n, len(columns))).T
+        sensors = sense(state, self._tilt_bias, self._sensor_noise, task.obs_noise)
         actions = self._history[:task.observe_actions].transpose(2, 0, 1).reshape(n, -1)
         obs = np.empty((n, 4 + shown.shape[1] + actions.shape[1]), dtype=np.float32)
         values = np.column_stack([*sensors, shown, actions])
@@ -333,7 +335,7 @@ class TwoWheelVectorEnv(VectorEnv):
         task, n = self.task, self.num_envs
         if task.noisy_components:  # drawn where the numpy backend draws them: after the new episodes'
             columns = list(task.noisy_components)
-            self._sensor_noise[:, columns] = self.np_random.standard_normal((n, len(columns)))
+            self._sensor_noise[columns] = self.np_random.standard_normal((n, len(columns))).T
         obs = np.empty((n, self.single_observation_space.shape[0]), dtype=np.float32)
         terms, reward, energy = np.empty((8, n)), np.empty(n), np.empty(n)
         terminated = np.empty(n, dtype=bool)
