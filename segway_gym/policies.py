@@ -30,7 +30,7 @@ from segway_gym.control import baselines
 from segway_gym.envs import registration
 from segway_gym.envs.task import SegwayTask
 from segway_gym.errors import PolicyError
-from segway_gym.export import LOADABLE, load_policy
+from segway_gym.export import LOADABLE, ExportedPolicy, load_policy, with_memory
 from segway_gym.pretrained import PREFIX
 from segway_gym.pretrained import load as load_pretrained
 from segway_gym.pretrained import parse as parse_pretrained
@@ -75,7 +75,24 @@ def load_exported(spec: str, env_id: str | None = None):
     """(policy, its env id, its env kwargs) of an exported .npz/.onnx file or a shipped agent."""
     policy = load_pretrained(*parse_pretrained(spec, env_id)) if spec.startswith(PREFIX) else load_policy(spec)
     meta = getattr(policy, "metadata", {}) or {}
+    if meta.get("observation_filter") and isinstance(getattr(policy, "policy", None), ExportedPolicy):
+        policy = filtered(policy.policy)
     return policy, meta.get("env_id"), dict(meta.get("env_kwargs") or {})
+
+
+def filtered(policy: ExportedPolicy):
+    """An exported policy behind a Kalman filter as the evaluations run it: its network behind a filter designed
+    anew for each task it meets (:class:`~segway_gym.control.estimation.FilteredPolicy`), as for the model it came
+    from and as ``lqg``; the filter it carries is the one of the task it was exported for, which its ``.onnx``
+    and ``.c`` forms run on a machine."""
+    from segway_gym.control.estimation import FilteredPolicy
+    from segway_gym.control.evaluation import designed_for
+
+    meta = policy.metadata
+    task = registration.env_kwargs(meta.get("env_id") or registration.DEFAULT_ENV_ID, meta.get("env_kwargs") or {})
+    described = meta["observation_filter"]
+    settings = {key: described[key] for key in ("model_noise", "bias_drift") if key in described}
+    return FilteredPolicy(with_memory(policy.network()), designed_for(task), **settings)
 
 
 def policy_task(spec: str, algo: str | None = None, env_id: str | None = None):

@@ -109,6 +109,15 @@ def train_resume_export_evaluate(tmp_path: Path, *train_args: str) -> tuple[Path
     return out, json.loads((tmp_path / "eval" / "results.json").read_text())["policies"]
 
 
+def train_refuses_in_one_line(tmp_path: Path, message: str, *train_args: str) -> None:
+    """train.py with ``train_args`` (a 64-step run into ``tmp_path / "run"``) fails with a one-line error holding
+    ``message``, before it makes the run folder."""
+    result = run_script("train.py", *train_args, "--out", str(tmp_path / "run"), "--timesteps", "64")
+    assert result.returncode == 2 and message in result.stderr and len(result.stderr.strip().splitlines()) == 1, \
+        result.stderr
+    assert not (tmp_path / "run").exists()
+
+
 def compile_c_library(source: Path):
     """The ctypes library of a C export, compiled as strictly as the export tests compile it (skips without a C
     compiler)."""

@@ -78,13 +78,10 @@ def test_the_asymmetric_config_is_the_history_config_without_the_history():
     (["--vec-env", "dummy"], "only --vec-env batched"),
     (["--set", "frame_stack:2"], "does not take frame_stack")])
 def test_what_an_asymmetric_critic_cannot_have_is_refused_in_one_line(args, message, tmp_path):
-    from tests.conftest import run_script
+    from tests.conftest import train_refuses_in_one_line
 
-    result = run_script("train.py", "--algo", "ppo", "--env", "SegwayRobust-v0", "--set",
-                        "policy:AsymmetricMlpPolicy", *args, "--out", str(tmp_path / "run"), "--timesteps", "64")
-    assert result.returncode == 2 and message in result.stderr and len(result.stderr.strip().splitlines()) == 1, \
-        result.stderr
-    assert not (tmp_path / "run").exists()
+    train_refuses_in_one_line(tmp_path, message, "--algo", "ppo", "--env", "SegwayRobust-v0", "--set",
+                              "policy:AsymmetricMlpPolicy", *args)
 
 
 @pytest.mark.slow

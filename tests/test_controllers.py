@@ -135,7 +135,7 @@ def test_delay_aware_lqr_keeps_one_memory_per_env_and_resets():
     policy.reset(3)
     obs = np.array([[0.0, 0.1, 0.0, 0.0], [0.0, -0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
     first = policy(obs)
-    np.testing.assert_array_equal(policy._in_flight[:, 0], first[:, 0])
+    np.testing.assert_array_equal(policy._in_flight.values[:, 0], first[:, 0])
     assert first[2, 0] == 0.0 and first[0, 0] == -first[1, 0]
     policy.reset(3)
     np.testing.assert_array_equal(policy(obs), first)  # the same again after a reset

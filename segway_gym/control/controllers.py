@@ -19,7 +19,7 @@ import scipy.linalg
 
 from segway_gym.envs.commands import STATE_COLUMNS
 from segway_gym.envs.task import SegwayTask
-from segway_gym.sim import physics
+from segway_gym.sim import filtering, physics
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """What every evaluation takes: a callable from a (N, 4 + k) batch of observations to (N, 1) actions (or
@@ -156,6 +156,32 @@ def delayed_model(design: LQRDesign, time_constant: float, delay: int, dt: float
     return ad, bd
 
 
+class ActionsInFlight:
+    """The actions a delay of ``delay`` whole steps still holds, per env of a batch, newest first: what a
+    controller that knows what it commanded remembers. ``push`` adds this step's actions and gives the
+    commands the motors get during it (the oldest in flight; this step's own without a delay).
+
+    >>> queue = ActionsInFlight(delay=2, num_envs=1)
+    >>> [float(queue.push(np.array([a]))[0]) for a in (0.1, 0.2, 0.3)]
+    [0.0, 0.0, 0.1]
+    """
+
+    def __init__(self, delay: int, num_envs: int = 1):
+        self.delay = int(delay)
+        self.reset(num_envs)
+
+    def reset(self, num_envs: int = 1) -> None:
+        self.values = np.zeros((num_envs, self.delay))  # a_{t-1} ... a_{t-delay}
+
+    def restart(self, mask: np.ndarray) -> None:
+        """New episodes where ``mask`` is true: nothing in flight there."""
+        self.values[mask] = 0.0
+
+    def push(self, actions: np.ndarray) -> np.ndarray:
+        self.values, command = filtering.shift(self.values, np.asarray(actions, dtype=np.float64))
+        return command
+
+
 class DelayCompensatedLQR:
     """LQR for a motor with a known first-order lag and a known delay of whole steps.
 
@@ -185,19 +211,16 @@ class DelayCompensatedLQR:
         self.reset(1)
 
     def reset(self, num_envs: int = 1) -> None:
-        self._in_flight = np.zeros((num_envs, self.delay))  # a_{t-1} ... a_{t-delay}
+        self._in_flight = ActionsInFlight(self.delay, num_envs)
         self._torque = np.zeros(num_envs)  # the motor's applied torque, in action units
 
     def __call__(self, observation) -> np.ndarray:
         obs, single = _as_batch(observation)
-        if len(obs) != len(self._in_flight):
+        if len(obs) != len(self._torque):
             self.reset(len(obs))
-        feedback = np.concatenate([self._plant_state(obs), self._in_flight], axis=1)
+        feedback = np.concatenate([self._plant_state(obs), self._in_flight.values], axis=1)
         action = np.clip(-(feedback @ self.gain), -1.0, 1.0)
-        command = self._in_flight[:, -1].copy() if self.delay else action  # what the motor gets this step
-        self._advance(command)
-        if self.delay:
-            self._in_flight = np.concatenate([action[:, None], self._in_flight[:, :-1]], axis=1)
+        self._advance(self._in_flight.push(action))  # what the motor gets this step
         return _shape_action(action, single)
 
     def _plant_state(self, obs: np.ndarray) -> np.ndarray:

@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from segway_gym.control.controllers import DelayCompensatedLQR, delayed_model, discretize, lqr_design
+from segway_gym.control.controllers import ActionsInFlight, DelayCompensatedLQR, delayed_model, discretize, lqr_design
 from segway_gym.envs.task import SegwayTask
-from segway_gym.sim import physics
+from segway_gym.sim import filtering, physics
 
 MODEL_NOISE = 0.3
 """Default ``model_noise``: the std of an unmodelled torque per step, in action units (30% of the motor limit).
@@ -133,7 +133,8 @@ def kalman_design(task: SegwayTask, model_noise: float = MODEL_NOISE, bias_drift
 class SteadyStateKalman:
     """The filter of a :class:`KalmanDesign` over a batch of envs: ``update`` with each reading, ``predict``
     with each command. An episode's first reading is weighed against the prior of a start
-    (``start_gain``), every later one with the steady-state gain."""
+    (``start_gain``), every later one with the steady-state gain; ``restart(mask)`` starts new episodes in
+    some envs of the batch, ``reset(num_envs)`` in all."""
 
     def __init__(self, design: KalmanDesign):
         self.design = design
@@ -141,21 +142,135 @@ class SteadyStateKalman:
 
     def reset(self, num_envs: int = 1) -> None:
         self.estimate = np.zeros((num_envs, self.design.size))
-        self._first = True
+        self._first = np.ones(num_envs, dtype=bool)
 
-    def update(self, reading: np.ndarray) -> np.ndarray:
-        """The estimate z+ given the (N, 4) readings of this step."""
+    def restart(self, mask: np.ndarray) -> None:
+        self.estimate[mask] = 0.0
+        self._first[mask] = True
+
+    def update(self, reading: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The estimate z+ given the (N, 4) readings of this step (of the envs ``rows`` selects, a mask; all by
+        default; the others keep theirs)."""
         d = self.design
-        if self._first:
-            self.estimate, self._first = reading @ d.start_gain.T, False
+        estimate = filtering.update(self.estimate, reading, self._first, d.gain, d.start_gain, d.c)
+        if rows is None:
+            self.estimate, self._first = estimate, np.zeros_like(self._first)
         else:
-            self.estimate = self.estimate + (reading - self.estimate @ d.c.T) @ d.gain.T
+            self.estimate = np.where(rows[:, None], estimate, self.estimate)
+            self._first &= ~rows
         return self.estimate
 
     def predict(self, command: np.ndarray) -> None:
         """Advance the estimate one step under the (N,) commands the motors get during it."""
-        d = self.design
-        self.estimate = self.estimate @ d.a.T + command[:, None] * d.b[:, 0]
+        self.estimate = filtering.predict(self.estimate, command, self.design.a, self.design.b)
+
+
+class KalmanReadings:
+    """The readings of a task's sensors replaced by what a steady-state Kalman filter (:func:`kalman_design`)
+    estimates of the state, per env of a batch: the observation of a policy that acts through the filter
+    instead of on the raw readings (train.py's ``observation_filter: kalman``, :class:`FilteredPolicy`).
+
+    ``observe`` takes the (N, 4 + k) observations of a step and gives them back with their first four columns,
+    the readings of x, phi, x_dot, phi_dot, replaced by the estimate of the true x, phi, x_dot, phi_dot (the
+    bias taken out); the other columns (the actions in flight, a critic's state) are left as they are.
+    ``act`` then tells it the actions commanded, so that the filter follows them through the motor's delay
+    and lag, as ``lqg`` does.
+
+    >>> from segway_gym.envs.task import SegwayTask
+    >>> readings = KalmanReadings(SegwayTask.from_kwargs(obs_noise=[0, 0.003, 0.02, 0.02], tilt_bias=0.02))
+    >>> readings.reset(2)
+    >>> readings.observe(np.array([[0.0, 0.05, 0.0, 0.1], [0.0, -0.05, 0.0, 0.0]])).shape
+    (2, 4)
+    >>> readings.act(np.array([0.1, -0.1]))
+    """
+
+    def __init__(self, task: SegwayTask, model_noise: float = MODEL_NOISE, bias_drift: float = BIAS_DRIFT):
+        self.filter = SteadyStateKalman(kalman_design(task, model_noise, bias_drift))
+        self.in_flight = ActionsInFlight(task.actuator.action_delay)
+        self.reset(1)
+
+    def reset(self, num_envs: int = 1) -> None:
+        self.filter.reset(num_envs)
+        self.in_flight.reset(num_envs)
+
+    @property
+    def num_envs(self) -> int:
+        return len(self.filter.estimate)
+
+    def restart(self, mask: np.ndarray) -> None:
+        """New episodes in the envs where ``mask`` is true: their next reading is a start's."""
+        self.filter.restart(mask)
+        self.in_flight.restart(mask)
+
+    def observe(self, observations: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The observations (N, 4 + k) with the readings replaced by the filter's estimate, after updating it
+        with the readings of ``rows`` (a mask; all by default). Of the dtype given."""
+        observations = np.asarray(observations)
+        estimate = self.filter.update(observations[:, :4].astype(np.float64), rows)
+        filtered = observations.copy()
+        filtered[:, :4] = estimate[:, :4]
+        return filtered
+
+    def act(self, actions: np.ndarray) -> None:
+        """Follow this step's (N,) or (N, 1) commanded actions (clipped to [-1, 1], as the env applies them)
+        through the delay and the motor."""
+        actions = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
+        self.filter.predict(self.in_flight.push(actions))
+
+
+class FilteredPolicy:
+    """A batch policy that acts on a Kalman filter's estimate (:class:`KalmanReadings`) instead of the raw
+    readings: a model trained with ``observation_filter: kalman``.
+
+    The filter is designed for a task's declared sensor, motor and nominal machine, as ``lqg``'s is, and like
+    ``lqg`` the policy configures itself from the condition it runs on: the evaluations call
+    ``for_task(env_kwargs)`` with each condition's settings (:func:`segway_gym.control.evaluation.rollout`),
+    which gives the same network behind that condition's filter. ``reset(num_envs)`` starts new episodes.
+
+    >>> from segway_gym.control.controllers import lqr
+    >>> policy = FilteredPolicy(lqr(), {"tilt_bias": 0.05}).for_task({"tilt_bias": 0.1})
+    >>> policy(np.array([0.0, 0.1, 0.0, 0.0], dtype=np.float32)).shape
+    (1,)
+    """
+
+    def __init__(self, policy, env_kwargs: dict, model_noise: float = MODEL_NOISE, bias_drift: float = BIAS_DRIFT):
+        self.policy = policy
+        self.env_kwargs = dict(env_kwargs)
+        self.model_noise, self.bias_drift = model_noise, bias_drift
+        self.readings = KalmanReadings(SegwayTask.from_kwargs(**self.env_kwargs), model_noise, bias_drift)
+
+    def __getattr__(self, name):  # observation_size, metadata...: the network's
+        if name == "policy":
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def for_task(self, env_kwargs: dict) -> FilteredPolicy:
+        """The same network behind a filter designed for ``env_kwargs``'s task."""
+        return FilteredPolicy(self.policy, env_kwargs, self.model_noise, self.bias_drift)
+
+    def reset(self, num_envs: int = 1) -> None:
+        self.readings.reset(num_envs)
+        if hasattr(self.policy, "reset"):
+            self.policy.reset(num_envs)
+
+    def exported_filter(self) -> dict:
+        """The filter as an exported policy carries it (``ExportedPolicy.from_layers``'s ``observation_filter``):
+        its arrays, its delay, and what it was designed with."""
+        design = self.readings.filter.design
+        return {"a": design.a, "b": design.b[:, 0], "c": design.c, "gain": design.gain,
+                "start_gain": design.start_gain, "action_delay": self.readings.in_flight.delay,
+                "model_noise": self.model_noise, "bias_drift": self.bias_drift}
+
+    def __call__(self, observation) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.ndim not in (1, 2) or obs.shape[-1] < 4:
+            raise ValueError(f"observation must have shape (4 + k,) or (N, 4 + k), got {obs.shape}")
+        batch = np.atleast_2d(obs)
+        if len(batch) != self.readings.num_envs:
+            self.reset(len(batch))
+        action = np.asarray(self.policy(self.readings.observe(batch)), dtype=np.float32).reshape(len(batch), -1)
+        self.readings.act(action)
+        return action[0] if obs.ndim == 1 else action
 
 
 class LQG(DelayCompensatedLQR):

@@ -72,6 +72,15 @@ def start_states(env_kwargs: dict, episodes: int, seed: int) -> np.ndarray:
     return SegwayTask.from_kwargs(**env_kwargs).sample_start(np.random.default_rng(seed), episodes)
 
 
+MACHINE_KEYS = ("params", "param_ranges")
+"""The keyword arguments that describe the machine itself, which the classical baselines do not know."""
+
+
+def designed_for(env_kwargs: dict) -> dict:
+    """What a classical baseline is designed for under ``env_kwargs``: all of it but the machine itself."""
+    return {k: v for k, v in env_kwargs.items() if k not in MACHINE_KEYS}
+
+
 def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int = MAX_EPISODE_STEPS,
             progress: Callable[[int], None] | None = None, seed: int = 0) -> Rollouts:
     """Run one episode from each start, all in one batch, recording the true state until each ends.
@@ -83,6 +92,8 @@ def rollout(policy: Policy, env_kwargs: dict, starts: np.ndarray, max_steps: int
     env = SegwayVectorEnv(num_envs=episodes, max_episode_steps=max_steps, **env_kwargs)
     kind = env.task.commands.kind
     obs, _ = env.reset(seed=seed, options={"state": starts})
+    if hasattr(policy, "for_task"):  # a policy that designs itself for the task, as lqg does (FilteredPolicy)
+        policy = policy.for_task(designed_for(env_kwargs))
     if hasattr(policy, "reset"):
         policy.reset(episodes)
     columns = getattr(policy, "observation_size", obs.shape[1])

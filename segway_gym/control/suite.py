@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from segway_gym.control import baselines, evaluation
+from segway_gym.control.evaluation import designed_for
 from segway_gym.envs.registration import ROBUST_DEFAULTS
 from segway_gym.sim.disturbances import MODELS
 
-MACHINE_KEYS = ("params", "param_ranges")
-"""The keyword arguments that describe the machine itself, which the classical baselines do not know."""
 SUITE_METRICS = ("success_rate", "mean_return", "mean_cost")
 """What the suite keeps of each policy in each condition."""
 DISTURBANCE_KEYS = frozenset({name for model in MODELS for name in model.__dataclass_fields__} | {"observe_actions"})
@@ -64,11 +63,6 @@ class Condition:
         kwargs = {**base_kwargs, **self.env_kwargs}
         kwargs["observe_actions"] = max(observe_actions, kwargs.get("observe_actions", 0))
         return kwargs
-
-
-def designed_for(env_kwargs: dict) -> dict:
-    """What a classical baseline is designed for under ``env_kwargs``: all of it but the machine itself."""
-    return {k: v for k, v in env_kwargs.items() if k not in MACHINE_KEYS}
 
 
 def base_kwargs(env_kwargs: dict) -> dict:

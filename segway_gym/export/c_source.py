@@ -4,7 +4,8 @@
 
     void segway_policy(const float *obs, float *action);
 
-A recurrent policy (``ppo_lstm``) keeps its state in the caller's memory instead::
+A recurrent policy (``ppo_lstm``), or one behind a Kalman filter (``observation_filter: kalman``), keeps its
+state in the caller's memory instead::
 
     void segway_policy_reset(float *state);   /* SEGWAY_POLICY_STATE_SIZE floats: an episode's start */
     void segway_policy_step(const float *obs, float *state, float *action);
@@ -65,6 +66,66 @@ def _floats(values) -> str:
     return "{\n    " + ",\n    ".join(lines) + "\n}"
 
 
+def _filter_update(policy: ExportedPolicy) -> tuple[list[str], list[str]]:
+    """A filtered policy's arrays, and the C of its first half (:func:`segway_gym.sim.filtering.update`): ``read``,
+    the observation with its four readings replaced by the estimate ``z``."""
+    f, (estimate_slice, _, begun_column) = policy.filter, policy.filter_slices
+    size, start = len(f["a"]), estimate_slice.start
+    definitions = [f"static const float filter_{key}[{f[key].size}] = {_floats(f[key])};" for key in
+                   ("a", "b", "c", "gain", "start_gain")]
+    body = [f"    /* the Kalman filter: state[{start}..] its estimate z of {size} states, state[{begun_column}] 1 once "
+            "the episode has begun; the readings (obs[0..3]) give z+ and are replaced by its first four */",
+            f"    float z[{size}], read[{policy.observation_size}];",
+            f"    for (i = 0; i < {policy.observation_size}; ++i) read[i] = obs[i];",
+            f"    if (state[{begun_column}] < 0.5f) {{",
+            f"        for (i = 0; i < {size}; ++i) {{",
+            "            float s = 0.0f;",
+            "            for (j = 0; j < 4; ++j) s += filter_start_gain[i * 4 + j] * obs[j];",
+            "            z[i] = s;",
+            "        }",
+            "    } else {",
+            "        float innovation[4];",
+            "        for (j = 0; j < 4; ++j) {",
+            "            float s = obs[j];",
+            f"            for (k = 0; k < {size}; ++k) s -= filter_c[j * {size} + k] * state[{start} + k];",
+            "            innovation[j] = s;",
+            "        }",
+            f"        for (i = 0; i < {size}; ++i) {{",
+            f"            float s = state[{start} + i];",
+            "            for (j = 0; j < 4; ++j) s += filter_gain[i * 4 + j] * innovation[j];",
+            "            z[i] = s;",
+            "        }",
+            "    }",
+            "    for (i = 0; i < 4; ++i) read[i] = z[i];",
+            ""]
+    return definitions, body
+
+
+def _filter_predict(policy: ExportedPolicy) -> list[str]:
+    """The C of a filtered policy's second half (:func:`~segway_gym.sim.filtering.shift`,
+    :func:`~segway_gym.sim.filtering.predict`): the estimate carried through the command the motor gets."""
+    f, (estimate_slice, flight_slice, begun_column) = policy.filter, policy.filter_slices
+    size, start = len(f["a"]), estimate_slice.start
+    body = [f"    /* the filter follows the command the motor gets: state[{flight_slice.start}..] the "
+            f"{flight_slice.stop - flight_slice.start} actions still in flight, newest first */",
+            "    {",
+            "        float commanded = action[0] < -1.0f ? -1.0f : (action[0] > 1.0f ? 1.0f : action[0]);"]
+    if flight_slice.stop > flight_slice.start:
+        body += [f"        float command = state[{flight_slice.stop - 1}];",
+                 f"        for (i = {flight_slice.stop - 1}; i > {flight_slice.start}; --i) state[i] = state[i - 1];",
+                 f"        state[{flight_slice.start}] = commanded;"]
+    else:
+        body.append("        float command = commanded;")
+    body += [f"        for (i = 0; i < {size}; ++i) {{",
+             "            float s = command * filter_b[i];",
+             f"            for (k = 0; k < {size}; ++k) s += filter_a[i * {size} + k] * z[k];",
+             f"            state[{start} + i] = s;",
+             "        }",
+             f"        state[{begun_column}] = 1.0f;",
+             "    }"]
+    return body
+
+
 def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> tuple[Path, Path]:
     """Write ``path`` (.c) and the header beside it (.h), the function called ``name``; returns both paths."""
     path = Path(path)
@@ -88,8 +149,14 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
     ]
     body = [f"    float a[{width}], b[{width}];", "    float *x = a, *y = b, *t;",
             "    int i, j" + (", k;" if n_state else ";"), ""]
+    reading = "obs"
+    if policy.filter is not None:
+        filter_definitions, filter_body = _filter_update(policy)
+        definitions += filter_definitions
+        body = body[:3] + filter_body + body[3:]
+        reading = "read"
     body.append(f"    for (i = 0; i < {n_obs}; ++i) {{")
-    body.append("        x[i] = (obs[i] - obs_offset[i]) / obs_scale[i];")
+    body.append(f"        x[i] = ({reading}[i] - obs_offset[i]) / obs_scale[i];")
     if meta.get("obs_clip") is not None:
         clip = _float(meta["obs_clip"])
         body.append(f"        if (x[i] > {clip}) x[i] = {clip};")
@@ -166,6 +233,8 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
         value = "tanhf(x[i])" if meta["postprocess"] == "tanh_rescale" else "x[i]"
         body.append(f"        action[i] = action_low[i] + 0.5f * ({value} + 1.0f) * (action_high[i] - action_low[i]);")
     body.append("    }")
+    if policy.filter is not None:
+        body += _filter_predict(policy)
 
     note = json.dumps(summary, sort_keys=True).replace("*/", "* /")
     n_stack = int(meta.get("frame_stack", 1) or 1)
@@ -177,9 +246,13 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
     else:
         columns, actions = "x, phi, x_dot, phi_dot, ...", "the normalised torque command a (u = a * max_torque)"
     if n_state:
+        recurrent = any(slices is not None for slices in policy.state_slices)
+        held = " and ".join((["the LSTM's hidden and cell values"] if recurrent else [])
+                            + (["the Kalman filter's estimate, the actions in flight and a flag that the episode "
+                                "has begun"] if policy.filter is not None else []))
         declarations = f"""#define {macro}_STATE_SIZE {n_state}
 
-/* A recurrent policy: its state ({macro}_STATE_SIZE floats, the LSTM's hidden and cell values) lives in the
+/* A policy with state ({macro}_STATE_SIZE floats: {held}), kept in the
    caller's memory. {function}_reset sets it for an episode's start (zeros); {function}_step reads obs and
    the state, writes the action and updates the state in place.
    obs: the raw observation [{columns}] ({macro}_OBS_SIZE floats);

@@ -2,9 +2,10 @@
 
 The graph takes ``obs`` (float32, shape (n, obs)) and gives ``action`` (float32,
 (n, act)), through the same steps as the numpy forward pass: the observation
-normalisation, the layers, SB3's post-processing. A recurrent policy's graph also
-takes ``state_in`` (n, state) and gives ``state_out``: the state goes in and out,
-so the graph stays a pure function. The policy's metadata (its task
+normalisation, the layers, SB3's post-processing. A recurrent policy's graph, and
+a filtered one's (its Kalman filter in front of the network), also takes
+``state_in`` (n, state) and gives ``state_out``: the state goes in and out, so the
+graph stays a pure function. The policy's metadata (its task
 and origin) travels in the model's ``metadata_props`` under ``segway_gym``.
 Needs the ``export`` extra (onnx, onnxruntime).
 """
@@ -40,7 +41,10 @@ def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
         nodes.append(helper.make_node(op, inputs, [output], **attributes))
         return output
 
-    x = node("Sub", ["obs", constant("obs_offset", arrays["obs_offset"])])
+    reading = "obs"
+    if policy.filter is not None:
+        reading, estimate = _filter_update(node, constant, policy)
+    x = node("Sub", [reading, constant("obs_offset", arrays["obs_offset"])])
     x = node("Div", [x, constant("obs_scale", arrays["obs_scale"])])
     if meta.get("obs_clip") is not None:
         clip = float(meta["obs_clip"])
@@ -77,6 +81,8 @@ def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
         # low + 0.5 (x + 1)(high - low) = x * half_range + middle
         x = node("Mul", [x, constant("action_half_range", 0.5 * (high - low))])
         x = node("Add", [x, constant("action_middle", 0.5 * (high + low))])
+    if policy.filter is not None:
+        states += _filter_predict(node, constant, policy, estimate, x)
     nodes.append(helper.make_node("Identity", [x], ["action"]))
     inputs = [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", policy.observation_size])]
     outputs = [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", policy.action_size])]
@@ -93,6 +99,50 @@ def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
     return path
 
 
+def _columns(node, constant, tensor, start, stop, name):
+    """Columns start:stop of a (n, m) tensor."""
+    return node("Slice", [tensor, constant(f"{name}_start", [start], np.int64),
+                          constant(f"{name}_stop", [stop], np.int64), constant(f"{name}_axis", [1], np.int64)])
+
+
+def _filter_update(node, constant, policy):
+    """A filtered policy's first half (:func:`segway_gym.sim.filtering.update`): the observation with its four
+    readings replaced by the estimate, and the estimate; a start's prior where the state's begun flag is 0."""
+    f, (estimate_slice, _, begun_column) = policy.filter, policy.filter_slices
+    estimate = _columns(node, constant, "state_in", estimate_slice.start, estimate_slice.stop, "filter_estimate")
+    begun = _columns(node, constant, "state_in", begun_column, begun_column + 1, "filter_begun")
+    reading = _columns(node, constant, "obs", 0, 4, "filter_reading")
+    innovation = node("Sub", [reading, node("MatMul", [estimate, constant("filter_c_t", f["c"].T)])])
+    steady = node("Add", [estimate, node("MatMul", [innovation, constant("filter_gain_t", f["gain"].T)])])
+    first = node("MatMul", [reading, constant("filter_start_gain_t", f["start_gain"].T)])
+    estimate = node("Add", [first, node("Mul", [begun, node("Sub", [steady, first])])])  # begun is 0 or 1
+    read = _columns(node, constant, estimate, 0, 4, "filter_read")
+    if policy.observation_size > 4:
+        rest = _columns(node, constant, "obs", 4, policy.observation_size, "filter_rest")
+        read = node("Concat", [read, rest], axis=1)
+    return read, estimate
+
+
+def _filter_predict(node, constant, policy, estimate, action):
+    """A filtered policy's second half (:func:`~segway_gym.sim.filtering.shift`,
+    :func:`~segway_gym.sim.filtering.predict`): the estimate carried through the command the motor gets, the
+    actions in flight and the begun flag, as the state's last columns."""
+    f, (_, flight_slice, begun_column) = policy.filter, policy.filter_slices
+    commanded = node("Clip", [action, constant("filter_action_min", -1.0), constant("filter_action_max", 1.0)])
+    delay = flight_slice.stop - flight_slice.start
+    in_flight = []
+    command = commanded
+    if delay:
+        command = _columns(node, constant, "state_in", flight_slice.stop - 1, flight_slice.stop, "filter_oldest")
+        in_flight = [commanded] if delay == 1 else [node("Concat", [commanded, _columns(
+            node, constant, "state_in", flight_slice.start, flight_slice.stop - 1, "filter_kept")], axis=1)]
+    estimate = node("Add", [node("MatMul", [estimate, constant("filter_a_t", f["a"].T)]),
+                            node("Mul", [command, constant("filter_b", f["b"][None, :])])])
+    begun = _columns(node, constant, "state_in", begun_column, begun_column + 1, "filter_was_begun")
+    begun = node("Add", [node("Mul", [begun, constant("filter_zero", 0.0)]), constant("filter_one", 1.0)])
+    return [estimate, *in_flight, begun]
+
+
 def _lstm(node, constant, x, weights, slices, index):
     """One LSTM layer in ONNX operators: its hidden and cell state sliced out of ``state_in``, torch's gates
     (input, forget, cell, output); returns (output, new hidden, new cell)."""
@@ -100,8 +150,7 @@ def _lstm(node, constant, x, weights, slices, index):
     size = weight_hh.shape[1]
 
     def columns(tensor, start, stop, name):
-        return node("Slice", [tensor, constant(f"{name}_start", [start], np.int64),
-                              constant(f"{name}_stop", [stop], np.int64), constant(f"{name}_axis", [1], np.int64)])
+        return _columns(node, constant, tensor, start, stop, name)
 
     hidden = columns("state_in", slices[0].start, slices[0].stop, f"layer{index}_hidden")
     cell = columns("state_in", slices[1].start, slices[1].stop, f"layer{index}_cell")

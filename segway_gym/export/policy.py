@@ -13,6 +13,16 @@ nothing of Python's pickle or torch left in it::
   a tanh, then for SAC and TD3 the rescale from [-1, 1] to the action space,
   for PPO and A2C a clip to it.
 
+A policy trained behind a Kalman filter (train.py's ``observation_filter: kalman``)
+carries the filter too, designed for the task it was exported for: the arrays
+``filter.a``, ``filter.b``, ``filter.c``, ``filter.gain``, ``filter.start_gain`` and
+the metadata entry ``observation_filter``. Its state then ends with the filter's:
+the estimate z, the actions still in flight and a flag that the episode has
+begun (zeros at a start). Each step the readings, the first four columns of
+``obs``, are replaced by the estimate (:func:`segway_gym.sim.filtering.update`),
+the network acts, and the estimate is carried through the command the motor
+gets (:func:`~segway_gym.sim.filtering.shift`, :func:`~segway_gym.sim.filtering.predict`).
+
 The ``.npz`` file holds the arrays and a ``metadata`` entry of JSON text (the
 layers, the task it was trained on, where it came from); it loads with
 ``numpy.load(..., allow_pickle=False)``, so a crafted file cannot run code, and
@@ -37,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from segway_gym.errors import ExportError
+from segway_gym.sim import filtering
 
 FORMAT = "segway-gym-policy"
 VERSION = 1
@@ -48,6 +59,10 @@ POSTPROCESS = ("clip", "rescale", "tanh_rescale")
 its mean with tanh and rescales."""
 
 
+FILTER_ARRAYS = ("a", "b", "c", "gain", "start_gain")
+"""The arrays of a filtered policy's Kalman filter, each stored as ``filter.NAME`` (:mod:`segway_gym.sim.filtering`)."""
+MAX_DELAY = 1000
+"""The longest delay, in steps, a filtered policy's actions in flight may span."""
 MAX_BYTES = 256 * 2**20
 """The most an exported policy's arrays may hold in all (the shipped ones hold 22 KB)."""
 
@@ -104,19 +119,33 @@ class ExportedPolicy:
                 start += 2 * hidden
             else:
                 self.state_slices.append(None)
+        self.filter = {key: self.arrays[f"filter.{key}"].astype(np.float64) for key in FILTER_ARRAYS} \
+            if "observation_filter" in metadata else None
+        """A filtered policy's Kalman filter (its arrays by name), or None."""
+        if self.filter is not None:
+            size, delay = len(self.filter["a"]), int(metadata["observation_filter"]["action_delay"])
+            self.filter_slices = (slice(start, start + size), slice(start + size, start + size + delay),
+                                  start + size + delay)  # the estimate, the actions in flight, the episode begun
+            start += size + delay + 1
         self.state_size = start
-        """Floats of state per env: 0 for a memoryless policy, 2 × hidden per LSTM layer for a recurrent one."""
+        """Floats of state per env: 0 for a memoryless policy, 2 × hidden per LSTM layer for a recurrent one, and
+        a filtered one's estimate, actions in flight and begun flag."""
 
     # Building -----------------------------------------------------------------------------------------
     @classmethod
     def from_layers(cls, layers, offset, scale, low, high, clip: float | None = None,
-                    postprocess: str = "clip", **metadata) -> ExportedPolicy:
+                    postprocess: str = "clip", observation_filter: dict | None = None, **metadata) -> ExportedPolicy:
         """A policy from ``layers``: ``("linear", weight (out, in), bias or None)``, ``("tanh",)``,
         ``("leaky_relu", slope)``, ``("hardtanh", min, max)``, ``("relu",)``, ``("softsign",)``, and
         ``("lstm", weight_ih (4h, in), weight_hh (4h, h), bias (4h,))`` (torch's gate order: input, forget,
-        cell, output; the bias is torch's two biases summed)."""
+        cell, output; the bias is torch's two biases summed). ``observation_filter``: a Kalman filter in front
+        (the :data:`FILTER_ARRAYS` by name, ``action_delay``, and what else describes it, kept as metadata)."""
         arrays = {"obs_offset": np.asarray(offset, dtype=np.float64), "obs_scale": np.asarray(scale, np.float64),
                   "action_low": np.asarray(low, dtype=np.float64), "action_high": np.asarray(high, np.float64)}
+        if observation_filter is not None:
+            described = {key: value for key, value in observation_filter.items() if key not in FILTER_ARRAYS}
+            arrays.update({f"filter.{key}": np.asarray(observation_filter[key], np.float64) for key in FILTER_ARRAYS})
+            metadata["observation_filter"] = {"kind": "kalman", **described}
         ops = []
         for index, (op, *args) in enumerate(layers):
             if op == "linear":
@@ -197,6 +226,41 @@ class ExportedPolicy:
                     raise ExportError(f"layer {index}: {op['op']} needs a finite {key!r}")
         if width != arrays["action_low"].shape[0]:
             raise ExportError(f"the network gives {width} outputs for {arrays['action_low'].shape[0]} actions")
+        if "observation_filter" in meta or any(key.startswith("filter.") for key in arrays):
+            self._check_filter()
+
+    def _check_filter(self) -> None:
+        meta, arrays = self.metadata, self.arrays
+        described = meta.get("observation_filter")
+        if not isinstance(described, dict) or described.get("kind") != "kalman":
+            raise ExportError(f"observation_filter must be a mapping of kind 'kalman' beside the filter's arrays, "
+                              f"got {described!r}")
+        delay = described.get("action_delay")
+        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_DELAY:
+            raise ExportError(f"observation_filter: action_delay must be a whole number of steps in [0, {MAX_DELAY}], "
+                              f"got {delay!r}")
+        missing = [key for key in FILTER_ARRAYS if f"filter.{key}" not in arrays]
+        if missing:
+            raise ExportError(f"observation_filter: the array filter.{missing[0]} is missing")
+        size = arrays["filter.a"].shape[0] if arrays["filter.a"].ndim == 2 else 0
+        shapes = {"a": (size, size), "b": (size,), "c": (4, size), "gain": (size, 4), "start_gain": (size, 4)}
+        for key, shape in shapes.items():
+            if size < 4 or arrays[f"filter.{key}"].shape != shape:
+                raise ExportError(f"observation_filter: filter.{key} must have shape {shape} for an estimate of "
+                                  f"{max(size, 4)} states (the four read ones first), got "
+                                  f"{arrays[f'filter.{key}'].shape}")
+        if arrays["obs_offset"].shape[0] < 4 or arrays["action_low"].shape[0] != 1:
+            raise ExportError("observation_filter: a filter reads x, phi, x_dot, phi_dot and follows one motor's "
+                              "command; this policy observes "
+                              f"{arrays['obs_offset'].shape[0]} values and gives {arrays['action_low'].shape[0]}")
+
+    def network(self) -> ExportedPolicy:
+        """The policy without its filter: the network that acts on the estimate (itself if it has no filter)."""
+        if self.filter is None:
+            return self
+        arrays = {key: value for key, value in self.arrays.items() if not key.startswith("filter.")}
+        return ExportedPolicy(arrays, {key: value for key, value in self.metadata.items()
+                                       if key != "observation_filter"})
 
     def _weights(self, op: dict):
         if op["op"] == "lstm":
@@ -224,7 +288,8 @@ class ExportedPolicy:
         (obs,), as ``env.step`` takes it; the leading columns are read. A recurrent policy (``state_size`` > 0)
         needs its state: :meth:`step`, or :func:`segway_gym.export.load_policy`'s shell that keeps it."""
         if self.state_size:
-            raise ExportError("a recurrent policy acts on its state too: call step(observation, state), or load "
+            raise ExportError("a policy with state (recurrent, or behind a filter) acts on it too: call "
+                              "step(observation, state), or load "
                               "it with segway_gym.export.load_policy, which keeps the state per episode")
         return self.step(observation)[0]
 
@@ -239,6 +304,15 @@ class ExportedPolicy:
             actions, state = self.step(np.asarray(observation)[None],
                                        None if state is None else np.asarray(state)[None])
             return actions[0], state[0]
+        if self.filter is not None:
+            observation = np.array(observation, dtype=np.float64)
+            if state is not None and np.shape(state) == (len(observation), self.state_size):
+                estimate, begun = self._filter_state(np.asarray(state, dtype=np.float64))[::2]
+            else:  # a start (or a state of the wrong shape, which the check below refuses)
+                estimate, begun = np.zeros((len(observation), len(self.filter["a"]))), np.zeros(len(observation))
+            f = self.filter
+            estimate = filtering.update(estimate, observation[:, :4], begun < 0.5, f["gain"], f["start_gain"], f["c"])
+            observation[:, :4] = estimate[:, :4]
         x = self.preprocess(observation)
         if state is None:
             state = self.initial_state(len(x))
@@ -275,10 +349,25 @@ class ExportedPolicy:
         low, high = self.arrays["action_low"], self.arrays["action_high"]
         post = self.metadata["postprocess"]
         if post == "clip":
-            return np.clip(x, low, high).astype(np.float32), next_state
-        if post == "tanh_rescale":
-            x = np.tanh(x)
-        return (low + 0.5 * (x.astype(np.float64) + 1.0) * (high - low)).astype(np.float32), next_state
+            actions = np.clip(x, low, high).astype(np.float32)
+        else:
+            if post == "tanh_rescale":
+                x = np.tanh(x)
+            actions = (low + 0.5 * (x.astype(np.float64) + 1.0) * (high - low)).astype(np.float32)
+        if self.filter is not None:  # the estimate follows the command the motor gets this step
+            in_flight = self._filter_state(state.astype(np.float64))[1]
+            commanded = np.clip(actions[:, 0].astype(np.float64), -1.0, 1.0)
+            in_flight, command = filtering.shift(in_flight, commanded)
+            estimate = filtering.predict(estimate, command, self.filter["a"], self.filter["b"])
+            estimate_slice, flight_slice, begun_column = self.filter_slices
+            next_state[:, estimate_slice], next_state[:, flight_slice] = estimate, in_flight
+            next_state[:, begun_column] = 1.0
+        return actions, next_state
+
+    def _filter_state(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(estimate, actions in flight, begun flag) of a filtered policy's (n, state_size) state."""
+        estimate_slice, flight_slice, begun_column = self.filter_slices
+        return state[:, estimate_slice], state[:, flight_slice], state[:, begun_column]
 
     # Files ----------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:

@@ -69,6 +69,7 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
     env_kwargs = training_kwargs(config, env_kwargs)
     training_curriculum(config, env_kwargs)  # a bad curriculum is refused here, before anything trains
     critic_state = asymmetric_critic(config)
+    task = env_kwargs  # the task's own settings: the wrappers' below shape rewards and episodes only
     try:
         if config["vec_env"] == "batched":
             check_batched(config["env_id"], hp)
@@ -77,14 +78,26 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
 
             venv = SegwaySB3VecEnv(num_envs=hp["n_envs"], seed=config["seed"], env_id=config["env_id"],
                                    observe_state=critic_state, **env_kwargs)
-            return VecMonitor(venv, filename=str(monitor))
+            return filter_observations(VecMonitor(venv, filename=str(monitor)), hp, task)
         cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[config["vec_env"]]
-        return sb3_make_vec_env(config["env_id"], n_envs=hp["n_envs"], seed=config["seed"], env_kwargs=env_kwargs,
+        venv = sb3_make_vec_env(config["env_id"], n_envs=hp["n_envs"], seed=config["seed"], env_kwargs=env_kwargs,
                                 monitor_dir=str(monitor), vec_env_cls=cls, wrapper_class=wrapper_class(wrappers))
+        return filter_observations(venv, hp, task)
     except (TypeError, ValueError) as error:  # a bad env keyword argument, raised by the env itself
         if isinstance(error, ConfigError):
             raise
         raise ConfigError(f"env settings {env_kwargs}: {error}") from None
+
+
+def filter_observations(venv, hyperparams: dict, env_kwargs: dict):
+    """``venv`` with its readings replaced by a Kalman filter's estimate where ``observation_filter: kalman`` asks
+    for it (:class:`segway_gym.rl.sb3.KalmanObservation`, designed for the training env's task; before any
+    normalisation, which then sees the estimates), or as it is."""
+    if hyperparams.get("observation_filter") != "kalman":
+        return venv
+    from segway_gym.rl.sb3 import KalmanObservation
+
+    return KalmanObservation(venv, env_kwargs)
 
 
 def stack_frames(venv, hyperparams: dict):

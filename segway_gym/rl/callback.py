@@ -24,7 +24,7 @@ from segway_gym.rl.builders import keep_torch_threads, training_curriculum, trai
 from segway_gym.rl.config import task_kwargs
 from segway_gym.rl.folder import RunFolder
 from segway_gym.rl.hyperparams import CONDITION_EPISODES
-from segway_gym.rl.models import SB3Policy
+from segway_gym.rl.models import SB3Policy, run_policy
 from segway_gym.rl.scoring import score
 from segway_gym.rl.signals import StopOnSignal
 
@@ -133,7 +133,7 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
 
         def evaluate(self) -> dict:
             normalizer = self.vecnormalize()
-            policy = SB3Policy(self.model, normalizer, hp.get("frame_stack", 1))
+            policy = run_policy(SB3Policy(self.model, normalizer, hp.get("frame_stack", 1)), hp, env_kwargs)
             metrics = evaluation.add_lqr_ratios(self.measure(policy), self.lqr)
             if self.roa is not None:
                 metrics.update(self.roa.measure(policy))

@@ -154,6 +154,16 @@ def check_task(config: dict) -> None:
     from segway_gym.envs.task import SegwayTask
     from segway_gym.envs.two_wheel_task import TwoWheelTask
 
+    hp = config["hyperparams"]
+    if hp.get("observation_filter") and config["env_id"] not in ENV_IDS:
+        raise ConfigError(f"observation_filter: the filter is designed for the planar tasks' sensors, not "
+                          f"{config['env_id']}'s")
+    if hp.get("observation_filter") and hp.get("frame_stack", 1) > 1:
+        raise ConfigError("observation_filter with frame_stack: the filter already remembers the readings; stack "
+                          "one or the other")
+    if hp.get("observation_filter") and hp.get("curriculum"):
+        raise ConfigError("observation_filter with a curriculum: the filter is designed for the training env's "
+                          "sensor, which a curriculum changes")
     if config["env_id"] not in ENV_IDS and not is_two_wheel(config["env_id"]):
         return
     task = TwoWheelTask if is_two_wheel(config["env_id"]) else SegwayTask
@@ -163,8 +173,7 @@ def check_task(config: dict) -> None:
         raise ConfigError(f"env settings: {error}") from None
     asymmetric_critic(config)  # refused here, before a folder is made, where it cannot be had
     if is_two_wheel(config["env_id"]):
-        planar_only = [key for key in ("eval_roa", "eval_conditions", "curriculum")
-                       if config["hyperparams"].get(key)]
+        planar_only = [key for key in ("eval_roa", "eval_conditions", "curriculum") if hp.get(key)]
         if planar_only:
             raise ConfigError(f"{', '.join(planar_only)}: the planar envs' evaluations; {config['env_id']} has "
                               f"none of them yet")

@@ -164,6 +164,7 @@ def export_model(model_path: str | Path, out: str | Path, algo: str | None = Non
     function of a ``.c`` export."""
     import stable_baselines3
 
+    from segway_gym.control.estimation import FilteredPolicy
     from segway_gym.envs import registration
     from segway_gym.rl import models
     from segway_gym.version import __version__
@@ -174,9 +175,13 @@ def export_model(model_path: str | Path, out: str | Path, algo: str | None = Non
     known = env_id in registration.ENV_IDS + registration.TWO_WHEEL_ENV_IDS
     task = registration.env_kwargs(env_id, env_kwargs) if known else env_kwargs
     loaded = models.load_model(model_path, task, algo, trust_pickle, env_id=env_id)
+    extra = {}
+    if isinstance(loaded, FilteredPolicy):  # the filter goes with it, designed for the task it is exported for
+        extra["observation_filter"] = loaded.exported_filter()
+        loaded = loaded.policy
     digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
     policy = from_sb3(loaded.policy, loaded.obs_normalizer, loaded.frame_stack, algo=algo, env_id=env_id,
-                      env_kwargs=env_kwargs,
+                      env_kwargs=env_kwargs, **extra,
                       source={"model": model_path.name, "sha256": digest},
                       versions={"segway_gym": __version__,
                                 "stable_baselines3": stable_baselines3.__version__})

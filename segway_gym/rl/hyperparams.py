@@ -42,17 +42,20 @@ from segway_gym.sim.validation import importable_class
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
                "eval_roa", "eval_conditions", "eval_condition_episodes", "train_env_kwargs", "curriculum",
-               "env_wrapper", "env_kwargs", "noise_type", "noise_std", "frame_stack")
+               "env_wrapper", "env_kwargs", "noise_type", "noise_std", "frame_stack", "observation_filter")
 SCRIPT_SECTION = "train.py"
 """The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
 TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "eval_roa", "eval_conditions",
-                 "eval_condition_episodes", "train_env_kwargs", "curriculum")
+                 "eval_condition_episodes", "train_env_kwargs", "curriculum", "observation_filter")
 """The keys of :data:`SCRIPT_KEYS` that RL Zoo does not know: a file RL Zoo reads keeps them in its train.py
 section."""
 SEARCH_SECTION = "search"
 """The top-level key that holds tune.py's search spaces, keyed by env id (segway_gym.rl.tuning)."""
 SECTIONS = (SCRIPT_SECTION, SEARCH_SECTION)
 UNSUPPORTED_ZOO_KEYS = ("callback", "vec_env_wrapper", "monitor_kwargs")
+OBSERVATION_FILTERS = ("kalman",)
+"""What ``observation_filter`` may name: ``kalman``, the policy acts on a steady-state Kalman filter's estimate of the
+state instead of the raw readings (:class:`segway_gym.control.estimation.FilteredPolicy`; planar tasks)."""
 FRAME_STACK_MAX = 64
 """The most observations ``frame_stack`` may stack (RL Zoo's key: SB3's VecFrameStack over the training env)."""
 DEFAULTS = {"policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 1, "eval_freq": 10_000, "eval_episodes": 20,
@@ -191,6 +194,9 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
             schedule(key, hp[key])
     if hp.get("frame_stack", 1) > FRAME_STACK_MAX:
         raise ConfigError(f"frame_stack must be at most {FRAME_STACK_MAX}, got {hp['frame_stack']}")
+    if hp.get("observation_filter") is not None and hp["observation_filter"] not in OBSERVATION_FILTERS:
+        raise ConfigError(f"observation_filter must be one of {', '.join(OBSERVATION_FILTERS)} (or left out), "
+                          f"got {hp['observation_filter']!r}")
     if not isinstance(hp.get("eval_roa", False), bool):
         raise ConfigError(f"eval_roa must be true or false, got {hp['eval_roa']!r}")
     if hp.get("eval_conditions") is not None:

@@ -197,7 +197,19 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
 
             normalizer = normalization.load(arrays)
     check_spaces(path, policy.observation_space, policy.action_space, probe, frame_stack, state_columns)
-    return SB3Policy(policy, normalizer, frame_stack)
+    return run_policy(SB3Policy(policy, normalizer, frame_stack), (config or {}).get("hyperparams"), env_kwargs)
+
+
+def run_policy(policy: SB3Policy, hyperparams: dict | None, env_kwargs: dict):
+    """``policy`` as its run acts: behind a Kalman filter designed for ``env_kwargs``'s task where the run was
+    trained with ``observation_filter: kalman`` (:class:`segway_gym.control.estimation.FilteredPolicy`, which
+    the evaluations design anew for each condition they run), else as it is."""
+    if (hyperparams or {}).get("observation_filter") != "kalman":
+        return policy
+    from segway_gym.control.estimation import FilteredPolicy
+    from segway_gym.control.evaluation import designed_for
+
+    return FilteredPolicy(policy, designed_for(env_kwargs))
 
 
 def critic_state_columns(config: dict | None) -> int:

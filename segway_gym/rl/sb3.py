@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn, VecEnvWrapper
 
 from segway_gym.envs.registration import batch_class, is_two_wheel
 from segway_gym.envs.task import PARAMS_INFO
@@ -134,3 +134,42 @@ class SegwaySB3VecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         return [False] * len(self._get_indices(indices))
+
+
+class KalmanObservation(VecEnvWrapper):
+    """A VecEnv whose observations' readings are a Kalman filter's estimate of the state
+    (:class:`segway_gym.control.estimation.KalmanReadings`, designed for ``env_kwargs``'s task): the training
+    env of a run with ``observation_filter: kalman``, as :class:`~segway_gym.control.estimation.FilteredPolicy`
+    filters in evaluation. The filter follows the actions each env is given; an env that ends starts its
+    filter anew, and its ``terminal_observation`` is filtered as the episode's last.
+    """
+
+    def __init__(self, venv: VecEnv, env_kwargs: dict):
+        from segway_gym.control.estimation import KalmanReadings
+        from segway_gym.control.evaluation import designed_for
+        from segway_gym.envs.task import SegwayTask
+
+        super().__init__(venv)
+        self.readings = KalmanReadings(SegwayTask.from_kwargs(**designed_for(env_kwargs)))
+        self.readings.reset(self.num_envs)
+
+    def reset(self) -> np.ndarray:
+        self.readings.reset(self.num_envs)
+        return self.readings.observe(self.venv.reset())
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.readings.act(actions)
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = self.venv.step_wait()
+        if not done.any():
+            return self.readings.observe(obs), reward, done, infos
+        last = obs.copy()  # an ended env's last reading ends its episode's filter; the returned one starts anew
+        for i in np.flatnonzero(done):
+            last[i] = infos[i]["terminal_observation"]
+        ended = self.readings.observe(last)
+        for i in np.flatnonzero(done):
+            infos[i]["terminal_observation"] = ended[i]
+        self.readings.restart(done)
+        return self.readings.observe(obs, rows=done), reward, done, infos

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from segway_gym import pretrained
 from segway_gym.control.two_wheel_evaluation import scorer
+from segway_gym.export import with_memory
 from segway_gym.rl import models, runs
 from segway_gym.rl.config import source_commit
 
@@ -80,8 +81,9 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
     env_id = policy.metadata["env_id"]
     task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
     score_against_lqr, reported = scorer(env_id, REPORTED)
-    figures = score_against_lqr(policy, task, episodes, seed)
-    check = score_against_lqr(policy, task, check_episodes, check_seed)
+    acting = with_memory(policy)  # as pretrained.load gives it: a filter or an LSTM keeps its state per episode
+    figures = score_against_lqr(acting, task, episodes, seed)
+    check = score_against_lqr(acting, task, check_episodes, check_seed)
     relative = Path(env_id) / f"{name}.npz"
     (pretrained.HERE / relative).parent.mkdir(parents=True, exist_ok=True)
     policy.save(pretrained.HERE / relative)
