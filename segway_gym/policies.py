@@ -91,7 +91,7 @@ def filtered(policy: ExportedPolicy):
     meta = policy.metadata
     task = registration.env_kwargs(meta.get("env_id") or registration.DEFAULT_ENV_ID, meta.get("env_kwargs") or {})
     described = meta["observation_filter"]
-    settings = {key: described[key] for key in ("model_noise", "bias_drift") if key in described}
+    settings = {key: described[key] for key in ("model_noise", "bias_drift", "residual_scale") if key in described}
     return FilteredPolicy(with_memory(policy.network()), designed_for(task), **settings)
 
 

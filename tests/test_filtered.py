@@ -3,6 +3,7 @@ state instead of the raw readings; training and evaluation filter alike, each co
 the exports carry the filter as state, equal to the policy over whole episodes."""
 
 import copy
+import json
 import pickle
 import re
 
@@ -142,8 +143,83 @@ def test_a_filtered_policy_pickles_and_deep_copies_mid_episode():
         policy(np.zeros(3))
 
 
-def filtered_network(seed: int = 0):
-    """An untrained PPO policy on SegwayRobust-v0's spaces, behind the filter of the noisy sensor."""
+def test_a_residual_of_zeros_is_lqg_and_any_other_is_added_to_lqgs_action():
+    """``lqg_residual``: behind the same filter, the action is lqg's plus the scaled network action; a network of
+    zeros acts as lqg itself over whole episodes, with the motor's lag and delay of the robust machine."""
+    from segway_gym.control.estimation import lqg
+
+    kwargs = {**DESIGN_KWARGS, "action_delay": 2}
+    zeros = FilteredPolicy(controllers.ZeroPolicy(), kwargs, residual_scale=0.5)
+    classical = lqg(SegwayTask.from_kwargs(**kwargs))
+    env = SegwayVectorEnv(num_envs=6, **{**NOISY_KWARGS, "action_delay": 2})
+    obs, _ = env.reset(seed=1)
+    zeros.reset(6)
+    for _ in range(300):
+        action = zeros(obs)
+        np.testing.assert_allclose(action, classical(obs), rtol=0, atol=1e-6)
+        obs, _, terminated, truncated, _ = env.step(action)
+        assert not (terminated | truncated).any()
+
+    def constant(obs):
+        return np.full((len(obs), 1), 0.8, np.float32)  # 0.8 x 0.5: 0.4 on top of lqg's, clipped to [-1, 1]
+
+    pushed = FilteredPolicy(constant, kwargs, residual_scale=0.5)
+    reference = FilteredPolicy(controllers.ZeroPolicy(), kwargs, residual_scale=0.5)
+    obs, _ = env.reset(seed=2)
+    pushed.reset(6)
+    reference.reset(6)
+    compared = 0
+    for _ in range(20):
+        base = reference(obs)
+        action = pushed(obs)
+        inside = np.abs(base) < 1.0  # where lqg's own action is not clipped (the sum takes it unclipped)
+        np.testing.assert_allclose(action[inside], np.clip(base + 0.4, -1, 1)[inside], rtol=0, atol=1e-6)
+        compared += int(inside.sum())
+        reference.readings.filter.estimate = pushed.readings.filter.estimate.copy()  # follow what was applied
+        reference.readings.in_flight.values = pushed.readings.in_flight.values.copy()
+        obs, *_ = env.step(action)
+    assert compared > 60
+    assert pushed.for_task(ROBUST_DEFAULTS).residual_scale == 0.5
+    with pytest.raises(ValueError, match=r"lqg_residual must be a number in \(0, 2\]"):
+        FilteredPolicy(controllers.ZeroPolicy(), kwargs, residual_scale=3.0)
+
+
+def test_a_residual_training_env_gives_each_env_lqgs_action_plus_the_residual():
+    """The training VecEnv of an ``lqg_residual`` run: each env is given what KalmanReadings.command makes of the
+    agent's residual, across episode ends, and the agent sees the filtered readings as without a residual."""
+    from segway_gym.rl.sb3 import KalmanObservation, SegwaySB3VecEnv
+
+    class Recorder(SegwaySB3VecEnv):
+        def step_async(self, actions):
+            self.applied = np.array(actions)
+            super().step_async(actions)
+
+    inner = Recorder(num_envs=3, seed=5, max_episode_steps=30, **NOISY_KWARGS)
+    venv = KalmanObservation(inner, NOISY_KWARGS, residual_scale=0.25)
+    raw = SegwaySB3VecEnv(num_envs=3, seed=5, max_episode_steps=30, **NOISY_KWARGS)
+    reference = KalmanReadings(SegwayTask.from_kwargs(**DESIGN_KWARGS), residual_scale=0.25)
+    reference.reset(3)
+    obs, raw_obs = venv.reset(), raw.reset()
+    np.testing.assert_array_equal(obs, reference.observe(raw_obs))
+    rng, ends = np.random.default_rng(0), 0
+    for _ in range(70):
+        residuals = rng.uniform(-1.0, 1.0, (3, 1)).astype(np.float32)
+        applied = reference.command(residuals).astype(np.float32)[:, None]
+        reference.act(applied)
+        obs, _, done, _ = venv.step(residuals)
+        raw_obs, _, raw_done, _ = raw.step(applied)
+        np.testing.assert_array_equal(inner.applied, applied)
+        np.testing.assert_array_equal(done, raw_done)
+        if done.any():
+            reference.restart(done)
+            ends += int(done.sum())
+        np.testing.assert_array_equal(obs, reference.observe(raw_obs, rows=done if done.any() else None))
+    assert ends >= 6
+
+
+def filtered_network(seed: int = 0, residual_scale: float | None = None):
+    """An untrained PPO policy on SegwayRobust-v0's spaces, behind the filter of the noisy sensor (and a residual on
+    lqg's action with ``residual_scale``)."""
     import torch
     from stable_baselines3.common.policies import ActorCriticPolicy
 
@@ -155,16 +231,21 @@ def filtered_network(seed: int = 0):
     network = ActorCriticPolicy(venv.observation_space, venv.action_space, lambda _: 0.0, net_arch=[32, 32],
                                 activation_fn=torch.nn.Tanh)
     network.set_training_mode(False)
-    return network, FilteredPolicy(SB3Policy(network), DESIGN_KWARGS)
+    if residual_scale is not None:  # an untrained net acts near 0: scale its output layer up to matter beside lqg
+        with torch.no_grad():
+            network.action_net.weight.mul_(30.0)
+    return network, FilteredPolicy(SB3Policy(network), DESIGN_KWARGS, residual_scale=residual_scale)
 
 
-def test_every_export_carries_the_filter_and_equals_the_policy_over_whole_episodes(tmp_path):
+@pytest.mark.parametrize("residual_scale", [None, 0.5])
+def test_every_export_carries_the_filter_and_equals_the_policy_over_whole_episodes(tmp_path, residual_scale):
+    from segway_gym.control.estimation import lqg
     from segway_gym.export import ExportedPolicy, load_policy, write
     from segway_gym.rl.export import from_sb3
     from segway_gym.rl.sb3 import SegwaySB3VecEnv
     from tests.test_recurrent import c_stepper
 
-    network, policy = filtered_network()
+    network, policy = filtered_network(residual_scale=residual_scale)
     exported = from_sb3(network, observation_filter=policy.exported_filter(), env_id="SegwayRobust-v0",
                         env_kwargs=NOISY_KWARGS)
     size = policy.readings.filter.design.size
@@ -184,12 +265,19 @@ def test_every_export_carries_the_filter_and_equals_the_policy_over_whole_episod
     obs = venv.reset()
     policy.reset(4)
     states = {name: reset(4) for name, (reset, _) in formats.items()}
-    restarts = 0
+    restarts, classical, apart = 0, lqg(SegwayTask.from_kwargs(**DESIGN_KWARGS)), []
+    classical.reset(4)
     for _ in range(400):
+        if residual_scale is not None:  # lqg on the same readings, to see that the residual does act
+            classical.filter.estimate = policy.readings.filter.estimate.copy()
+            classical._in_flight.values = policy.readings.in_flight.values.copy()
+            classical._first = policy.readings.filter._first
         expected = policy(obs)
         for name, (_, step) in formats.items():
             actions, states[name] = step(obs, states[name])
             np.testing.assert_allclose(actions, expected, rtol=0, atol=1e-5, err_msg=name)
+        if residual_scale is not None:
+            apart.append(np.abs(expected - classical(obs)).max())
         obs, _, done, _ = venv.step(expected)
         for i in np.flatnonzero(done):  # a new episode: the filter's state starts afresh (zeros)
             for name in formats:
@@ -197,6 +285,8 @@ def test_every_export_carries_the_filter_and_equals_the_policy_over_whole_episod
             restarts += 1
         policy.readings.restart(done)
     assert restarts >= 4
+    if residual_scale is not None:
+        assert npz.residual[1] == residual_scale and np.median(apart) > 0.01
     # Without its filter the network alone acts on the raw readings, and differently.
     assert not np.allclose(npz.network()(obs), policy(obs), atol=1e-3)
 
@@ -239,7 +329,10 @@ def test_a_crafted_filter_is_refused(change, message):
     ("SegwayPath-v0", ["--set", "observation_filter:kalman"], "planar tasks' sensors"),
     ("SegwayRobust-v0", ["--set", "observation_filter:kalman", "--set", "frame_stack:4"], "stack one or the other"),
     ("SegwayRobust-v0", ["--set", "observation_filter:kalman", "--set", "curriculum:{tilt_bias: 0.2}"],
-     "which a curriculum changes")])
+     "which a curriculum changes"),
+    ("SegwayRobust-v0", ["--set", "lqg_residual:0.5"], "lqg_residual needs observation_filter: kalman"),
+    ("SegwayRobust-v0", ["--set", "observation_filter:kalman", "--set", "lqg_residual:3"],
+     "lqg_residual must be a number in (0, 2]")])
 def test_what_a_filter_cannot_have_is_refused_in_one_line(env_id, args, message, tmp_path):
     from tests.conftest import train_refuses_in_one_line
 
@@ -247,11 +340,12 @@ def test_what_a_filter_cannot_have_is_refused_in_one_line(env_id, args, message,
 
 
 @pytest.mark.slow
-def test_a_filtered_run_trains_resumes_exports_and_evaluates_behind_its_filter(tmp_path):
+@pytest.mark.parametrize("residual", [[], ["lqg_residual:0.5"]], ids=["filtered", "residual"])
+def test_a_filtered_run_trains_resumes_exports_and_evaluates_behind_its_filter(tmp_path, residual):
     from tests.conftest import train_resume_export_evaluate
 
     out, rows = train_resume_export_evaluate(tmp_path, "--algo", "ppo", "--env", "SegwayRobust-v0", "--set",
-                                             "observation_filter:kalman", "n_steps:64", "batch_size:128",
+                                             "observation_filter:kalman", *residual, "n_steps:64", "batch_size:128",
                                              "--n-envs", "4", "--timesteps", "2048", "--eval-freq", "1024")
     # x, phi, x_dot, phi_dot, the lagging torque, the bias; one action in flight; the begun flag
     assert "SEGWAY_POLICY_STATE_SIZE 8" in (tmp_path / "policy.h").read_text()
@@ -260,7 +354,9 @@ def test_a_filtered_run_trains_resumes_exports_and_evaluates_behind_its_filter(t
     from segway_gym.rl.models import load_model
 
     loaded = load_model(out / "best_model.zip", ROBUST_DEFAULTS, env_id="SegwayRobust-v0")
-    assert isinstance(loaded, FilteredPolicy)
+    assert isinstance(loaded, FilteredPolicy) and loaded.residual_scale == (0.5 if residual else None)
+    exported = json.loads(str(np.load(tmp_path / "policy.npz")["metadata"]))["observation_filter"]
+    assert exported.get("residual_scale") == (0.5 if residual else None)
 
 
 def test_the_filtered_config_is_the_asymmetric_config_behind_the_filter_on_the_task_weights():
@@ -276,3 +372,15 @@ def test_the_filtered_config_is_the_asymmetric_config_behind_the_filter_on_the_t
                                     base["env_wrapper"][1]]
     own, base_own = filtered[SCRIPT_SECTION]["SegwayRobust-v0"], asymmetric[SCRIPT_SECTION]["SegwayRobust-v0"]
     assert own == {**base_own, "observation_filter": "kalman"}
+
+
+def test_the_residual_config_is_the_filtered_config_with_the_residual_on_the_default_sensor():
+    import yaml
+
+    from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION
+
+    filtered = yaml.safe_load((HYPERPARAMS_DIR / "filtered" / "ppo.yml").read_text())
+    residual = yaml.safe_load((HYPERPARAMS_DIR / "residual" / "ppo.yml").read_text())
+    assert residual["SegwayRobust-v0"] == filtered["SegwayRobust-v0"]
+    own, base = residual[SCRIPT_SECTION]["SegwayRobust-v0"], filtered[SCRIPT_SECTION]["SegwayRobust-v0"]
+    assert own == {**base, "lqg_residual": 0.5, "train_env_kwargs": {"reset_noise": [2.0, 0.1, 0.1, 0.1]}}

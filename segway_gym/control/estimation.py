@@ -50,6 +50,15 @@ READING_FLOOR = 1e-4
 """The smallest std a reading is given (m, rad, m/s, rad/s), so that an exact one keeps the filter well posed."""
 
 
+def check_residual_scale(scale) -> float:
+    """``scale`` as a float if it is a residual policy's: a number in (0, 2] (action units per unit of the network's
+    output; 2 lets a residual undo any action of lqg's), else a ValueError naming ``lqg_residual``."""
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (0 < scale <= 2):
+        raise ValueError(f"lqg_residual must be a number in (0, 2] (the residual's share of the action range), "
+                         f"got {scale!r}")
+    return float(scale)
+
+
 @dataclass(frozen=True)
 class KalmanDesign:
     """What :func:`kalman_design` computed: the model, its noise and the steady-state gain."""
@@ -184,9 +193,13 @@ class KalmanReadings:
     >>> readings.act(np.array([0.1, -0.1]))
     """
 
-    def __init__(self, task: SegwayTask, model_noise: float = MODEL_NOISE, bias_drift: float = BIAS_DRIFT):
+    def __init__(self, task: SegwayTask, model_noise: float = MODEL_NOISE, bias_drift: float = BIAS_DRIFT,
+                 residual_scale: float | None = None):
         self.filter = SteadyStateKalman(kalman_design(task, model_noise, bias_drift))
         self.in_flight = ActionsInFlight(task.actuator.action_delay)
+        self.residual_scale = None if residual_scale is None else check_residual_scale(residual_scale)
+        # lqg's gain (DelayCompensatedLQR's) on what it feeds back: the estimate less the bias, the actions in flight
+        self.lqr_gain = None if residual_scale is None else DelayCompensatedLQR(task).gain
         self.reset(1)
 
     def reset(self, num_envs: int = 1) -> None:
@@ -211,6 +224,17 @@ class KalmanReadings:
         filtered[:, :4] = estimate[:, :4]
         return filtered
 
+    def command(self, residuals: np.ndarray) -> np.ndarray:
+        """The (N,) actions of a residual policy on ``lqg`` (``residual_scale`` set): lqg's action on the present
+        estimate and actions in flight plus ``residual_scale`` times the (N,) or (N, 1) residuals, each clipped
+        to [-1, 1] (lqg's own action is unclipped in the sum, so that zero residuals give exactly lqg's). Call it
+        after :meth:`observe`, then :meth:`act` with what it gives."""
+        if self.residual_scale is None:
+            raise ValueError("command needs a residual_scale: these readings are not a residual policy's")
+        residuals = np.clip(np.asarray(residuals, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
+        feedback = np.concatenate([self.filter.estimate[:, :-1], self.in_flight.values], axis=1)
+        return np.clip(-(feedback @ self.lqr_gain) + self.residual_scale * residuals, -1.0, 1.0)
+
     def act(self, actions: np.ndarray) -> None:
         """Follow this step's (N,) or (N, 1) commanded actions (clipped to [-1, 1], as the env applies them)
         through the delay and the motor."""
@@ -227,17 +251,24 @@ class FilteredPolicy:
     ``for_task(env_kwargs)`` with each condition's settings (:func:`segway_gym.control.evaluation.rollout`),
     which gives the same network behind that condition's filter. ``reset(num_envs)`` starts new episodes.
 
+    With ``residual_scale`` (train.py's ``lqg_residual``) the network is a residual policy on ``lqg``: the action is
+    lqg's on the same estimate plus ``residual_scale`` times the network's (:meth:`KalmanReadings.command`), so
+    that a network of zeros is ``lqg`` itself.
+
     >>> from segway_gym.control.controllers import lqr
     >>> policy = FilteredPolicy(lqr(), {"tilt_bias": 0.05}).for_task({"tilt_bias": 0.1})
     >>> policy(np.array([0.0, 0.1, 0.0, 0.0], dtype=np.float32)).shape
     (1,)
     """
 
-    def __init__(self, policy, env_kwargs: dict, model_noise: float = MODEL_NOISE, bias_drift: float = BIAS_DRIFT):
+    def __init__(self, policy, env_kwargs: dict, model_noise: float = MODEL_NOISE, bias_drift: float = BIAS_DRIFT,
+                 residual_scale: float | None = None):
         self.policy = policy
         self.env_kwargs = dict(env_kwargs)
         self.model_noise, self.bias_drift = model_noise, bias_drift
-        self.readings = KalmanReadings(SegwayTask.from_kwargs(**self.env_kwargs), model_noise, bias_drift)
+        self.readings = KalmanReadings(SegwayTask.from_kwargs(**self.env_kwargs), model_noise, bias_drift,
+                                       residual_scale)
+        self.residual_scale = self.readings.residual_scale
 
     def __getattr__(self, name):  # observation_size, metadata...: the network's
         if name == "policy":
@@ -246,7 +277,7 @@ class FilteredPolicy:
 
     def for_task(self, env_kwargs: dict) -> FilteredPolicy:
         """The same network behind a filter designed for ``env_kwargs``'s task."""
-        return FilteredPolicy(self.policy, env_kwargs, self.model_noise, self.bias_drift)
+        return FilteredPolicy(self.policy, env_kwargs, self.model_noise, self.bias_drift, self.residual_scale)
 
     def reset(self, num_envs: int = 1) -> None:
         self.readings.reset(num_envs)
@@ -257,9 +288,12 @@ class FilteredPolicy:
         """The filter as an exported policy carries it (``ExportedPolicy.from_layers``'s ``observation_filter``):
         its arrays, its delay, and what it was designed with."""
         design = self.readings.filter.design
-        return {"a": design.a, "b": design.b[:, 0], "c": design.c, "gain": design.gain,
-                "start_gain": design.start_gain, "action_delay": self.readings.in_flight.delay,
-                "model_noise": self.model_noise, "bias_drift": self.bias_drift}
+        described = {"a": design.a, "b": design.b[:, 0], "c": design.c, "gain": design.gain,
+                     "start_gain": design.start_gain, "action_delay": self.readings.in_flight.delay,
+                     "model_noise": self.model_noise, "bias_drift": self.bias_drift}
+        if self.residual_scale is not None:
+            described.update(lqr_gain=self.readings.lqr_gain, residual_scale=self.residual_scale)
+        return described
 
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
@@ -269,6 +303,8 @@ class FilteredPolicy:
         if len(batch) != self.readings.num_envs:
             self.reset(len(batch))
         action = np.asarray(self.policy(self.readings.observe(batch)), dtype=np.float32).reshape(len(batch), -1)
+        if self.residual_scale is not None:
+            action = self.readings.command(action).astype(np.float32)[:, None]
         self.readings.act(action)
         return action[0] if obs.ndim == 1 else action
 

@@ -75,29 +75,49 @@ def _filter_update(policy: ExportedPolicy) -> tuple[list[str], list[str]]:
                    ("a", "b", "c", "gain", "start_gain")]
     body = [f"    /* the Kalman filter: state[{start}..] its estimate z of {size} states, state[{begun_column}] 1 once "
             "the episode has begun; the readings (obs[0..3]) give z+ and are replaced by its first four */",
-            f"    float z[{size}], read[{policy.observation_size}];",
+            f"    double z[{size}]; /* in double, as numpy's filter: lqg's gains magnify a float's rounding */",
+            f"    float read[{policy.observation_size}];",
             f"    for (i = 0; i < {policy.observation_size}; ++i) read[i] = obs[i];",
             f"    if (state[{begun_column}] < 0.5f) {{",
             f"        for (i = 0; i < {size}; ++i) {{",
-            "            float s = 0.0f;",
-            "            for (j = 0; j < 4; ++j) s += filter_start_gain[i * 4 + j] * obs[j];",
+            "            double s = 0.0;",
+            "            for (j = 0; j < 4; ++j) s += (double)filter_start_gain[i * 4 + j] * obs[j];",
             "            z[i] = s;",
             "        }",
             "    } else {",
-            "        float innovation[4];",
+            "        double innovation[4];",
             "        for (j = 0; j < 4; ++j) {",
-            "            float s = obs[j];",
-            f"            for (k = 0; k < {size}; ++k) s -= filter_c[j * {size} + k] * state[{start} + k];",
+            "            double s = obs[j];",
+            f"            for (k = 0; k < {size}; ++k) s -= (double)filter_c[j * {size} + k] * state[{start} + k];",
             "            innovation[j] = s;",
             "        }",
             f"        for (i = 0; i < {size}; ++i) {{",
-            f"            float s = state[{start} + i];",
-            "            for (j = 0; j < 4; ++j) s += filter_gain[i * 4 + j] * innovation[j];",
+            f"            double s = state[{start} + i];",
+            "            for (j = 0; j < 4; ++j) s += (double)filter_gain[i * 4 + j] * innovation[j];",
             "            z[i] = s;",
             "        }",
             "    }",
-            "    for (i = 0; i < 4; ++i) read[i] = z[i];",
+            "    for (i = 0; i < 4; ++i) read[i] = (float)z[i];",
             ""]
+    return definitions, body
+
+
+def _residual(policy: ExportedPolicy) -> tuple[list[str], list[str]]:
+    """A residual policy's gain, and the C of its action: lqg's on the estimate (less the bias) and the actions in
+    flight, plus the scaled network action, clipped to [-1, 1]."""
+    gain, scale = policy.residual
+    (_, flight_slice, _), size = policy.filter_slices, len(policy.filter["a"])
+    definitions = [f"static const float filter_lqr_gain[{gain.size}] = {_floats(gain)};"]
+    body = ["    /* a residual on lqg: lqg's action on z (less the bias) and the actions in flight, plus "
+            f"{_float(scale)} times the network's */",
+            "    {",
+            "        double v = action[0] < -1.0f ? -1.0f : (action[0] > 1.0f ? 1.0f : action[0]);",
+            f"        double s = {scale!r} * v;",
+            f"        for (i = 0; i < {size - 1}; ++i) s -= (double)filter_lqr_gain[i] * z[i];"]
+    if flight_slice.stop > flight_slice.start:
+        body.append(f"        for (i = 0; i < {flight_slice.stop - flight_slice.start}; ++i) "
+                    f"s -= (double)filter_lqr_gain[{size - 1} + i] * state[{flight_slice.start} + i];")
+    body += ["        action[0] = (float)(s < -1.0 ? -1.0 : (s > 1.0 ? 1.0 : s));", "    }"]
     return definitions, body
 
 
@@ -111,15 +131,15 @@ def _filter_predict(policy: ExportedPolicy) -> list[str]:
             "    {",
             "        float commanded = action[0] < -1.0f ? -1.0f : (action[0] > 1.0f ? 1.0f : action[0]);"]
     if flight_slice.stop > flight_slice.start:
-        body += [f"        float command = state[{flight_slice.stop - 1}];",
+        body += [f"        double command = state[{flight_slice.stop - 1}];",
                  f"        for (i = {flight_slice.stop - 1}; i > {flight_slice.start}; --i) state[i] = state[i - 1];",
                  f"        state[{flight_slice.start}] = commanded;"]
     else:
-        body.append("        float command = commanded;")
+        body.append("        double command = commanded;")
     body += [f"        for (i = 0; i < {size}; ++i) {{",
-             "            float s = command * filter_b[i];",
-             f"            for (k = 0; k < {size}; ++k) s += filter_a[i * {size} + k] * z[k];",
-             f"            state[{start} + i] = s;",
+             "            double s = command * filter_b[i];",
+             f"            for (k = 0; k < {size}; ++k) s += (double)filter_a[i * {size} + k] * z[k];",
+             f"            state[{start} + i] = (float)s;",
              "        }",
              f"        state[{begun_column}] = 1.0f;",
              "    }"]
@@ -233,6 +253,10 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
         value = "tanhf(x[i])" if meta["postprocess"] == "tanh_rescale" else "x[i]"
         body.append(f"        action[i] = action_low[i] + 0.5f * ({value} + 1.0f) * (action_high[i] - action_low[i]);")
     body.append("    }")
+    if policy.residual is not None:
+        residual_definitions, residual_body = _residual(policy)
+        definitions += residual_definitions
+        body += residual_body
     if policy.filter is not None:
         body += _filter_predict(policy)
 

@@ -81,6 +81,8 @@ def write_onnx(policy: ExportedPolicy, path: str | Path) -> Path:
         # low + 0.5 (x + 1)(high - low) = x * half_range + middle
         x = node("Mul", [x, constant("action_half_range", 0.5 * (high - low))])
         x = node("Add", [x, constant("action_middle", 0.5 * (high + low))])
+    if policy.residual is not None:
+        x = _residual(node, constant, policy, estimate, x)
     if policy.filter is not None:
         states += _filter_predict(node, constant, policy, estimate, x)
     nodes.append(helper.make_node("Identity", [x], ["action"]))
@@ -105,28 +107,56 @@ def _columns(node, constant, tensor, start, stop, name):
                           constant(f"{name}_stop", [stop], np.int64), constant(f"{name}_axis", [1], np.int64)])
 
 
+def _as_double(node, tensor):
+    return node("Cast", [tensor], to=11)  # TensorProto.DOUBLE: the filter runs in float64, as numpy's does
+
+
+def _as_float(node, tensor):
+    return node("Cast", [tensor], to=1)  # TensorProto.FLOAT
+
+
 def _filter_update(node, constant, policy):
     """A filtered policy's first half (:func:`segway_gym.sim.filtering.update`): the observation with its four
-    readings replaced by the estimate, and the estimate; a start's prior where the state's begun flag is 0."""
+    readings replaced by the estimate, and the estimate (float64); a start's prior where the state's begun flag is
+    0. The filter runs in float64, as numpy's does: lqg's gains magnify a float32 estimate's rounding."""
     f, (estimate_slice, _, begun_column) = policy.filter, policy.filter_slices
-    estimate = _columns(node, constant, "state_in", estimate_slice.start, estimate_slice.stop, "filter_estimate")
-    begun = _columns(node, constant, "state_in", begun_column, begun_column + 1, "filter_begun")
-    reading = _columns(node, constant, "obs", 0, 4, "filter_reading")
-    innovation = node("Sub", [reading, node("MatMul", [estimate, constant("filter_c_t", f["c"].T)])])
-    steady = node("Add", [estimate, node("MatMul", [innovation, constant("filter_gain_t", f["gain"].T)])])
-    first = node("MatMul", [reading, constant("filter_start_gain_t", f["start_gain"].T)])
+    double = np.float64
+    estimate = _as_double(node, _columns(node, constant, "state_in", estimate_slice.start, estimate_slice.stop,
+                                         "filter_estimate"))
+    begun = _as_double(node, _columns(node, constant, "state_in", begun_column, begun_column + 1, "filter_begun"))
+    reading = _as_double(node, _columns(node, constant, "obs", 0, 4, "filter_reading"))
+    innovation = node("Sub", [reading, node("MatMul", [estimate, constant("filter_c_t", f["c"].T, double)])])
+    steady = node("Add", [estimate, node("MatMul", [innovation, constant("filter_gain_t", f["gain"].T, double)])])
+    first = node("MatMul", [reading, constant("filter_start_gain_t", f["start_gain"].T, double)])
     estimate = node("Add", [first, node("Mul", [begun, node("Sub", [steady, first])])])  # begun is 0 or 1
-    read = _columns(node, constant, estimate, 0, 4, "filter_read")
+    read = _as_float(node, _columns(node, constant, estimate, 0, 4, "filter_read"))
     if policy.observation_size > 4:
         rest = _columns(node, constant, "obs", 4, policy.observation_size, "filter_rest")
         read = node("Concat", [read, rest], axis=1)
     return read, estimate
 
 
+def _residual(node, constant, policy, estimate, action):
+    """A residual policy's action: lqg's on the estimate (less the bias) and the actions in flight, plus the scaled
+    network action, clipped to [-1, 1]; in float64 like the filter."""
+    gain, scale = policy.residual
+    (_, flight_slice, _), size, double = policy.filter_slices, len(policy.filter["a"]), np.float64
+    feedback = _columns(node, constant, estimate, 0, size - 1, "residual_estimate")
+    if flight_slice.stop > flight_slice.start:
+        feedback = node("Concat", [feedback, _as_double(node, _columns(
+            node, constant, "state_in", flight_slice.start, flight_slice.stop, "residual_in_flight"))], axis=1)
+    lqg = node("MatMul", [feedback, constant("residual_negative_gain", -gain[:, None], double)])
+    residual = _as_double(node, node("Clip", [action, constant("residual_min", -1.0), constant("residual_max", 1.0)]))
+    action = node("Add", [lqg, node("Mul", [residual, constant("residual_scale", scale, double)])])
+    action = node("Clip", [action, constant("residual_action_min", -1.0, double),
+                           constant("residual_action_max", 1.0, double)])
+    return _as_float(node, action)
+
+
 def _filter_predict(node, constant, policy, estimate, action):
     """A filtered policy's second half (:func:`~segway_gym.sim.filtering.shift`,
     :func:`~segway_gym.sim.filtering.predict`): the estimate carried through the command the motor gets, the
-    actions in flight and the begun flag, as the state's last columns."""
+    actions in flight and the begun flag, as the state's last columns (float32 again)."""
     f, (_, flight_slice, begun_column) = policy.filter, policy.filter_slices
     commanded = node("Clip", [action, constant("filter_action_min", -1.0), constant("filter_action_max", 1.0)])
     delay = flight_slice.stop - flight_slice.start
@@ -136,11 +166,12 @@ def _filter_predict(node, constant, policy, estimate, action):
         command = _columns(node, constant, "state_in", flight_slice.stop - 1, flight_slice.stop, "filter_oldest")
         in_flight = [commanded] if delay == 1 else [node("Concat", [commanded, _columns(
             node, constant, "state_in", flight_slice.start, flight_slice.stop - 1, "filter_kept")], axis=1)]
-    estimate = node("Add", [node("MatMul", [estimate, constant("filter_a_t", f["a"].T)]),
-                            node("Mul", [command, constant("filter_b", f["b"][None, :])])])
+    estimate = node("Add", [node("MatMul", [estimate, constant("filter_a_t", f["a"].T, np.float64)]),
+                            node("Mul", [_as_double(node, command), constant("filter_b", f["b"][None, :],
+                                                                              np.float64)])])
     begun = _columns(node, constant, "state_in", begun_column, begun_column + 1, "filter_was_begun")
     begun = node("Add", [node("Mul", [begun, constant("filter_zero", 0.0)]), constant("filter_one", 1.0)])
-    return [estimate, *in_flight, begun]
+    return [_as_float(node, estimate), *in_flight, begun]
 
 
 def _lstm(node, constant, x, weights, slices, index):

@@ -22,6 +22,10 @@ begun (zeros at a start). Each step the readings, the first four columns of
 ``obs``, are replaced by the estimate (:func:`segway_gym.sim.filtering.update`),
 the network acts, and the estimate is carried through the command the motor
 gets (:func:`~segway_gym.sim.filtering.shift`, :func:`~segway_gym.sim.filtering.predict`).
+A residual policy on lqg (``lqg_residual``) also carries ``filter.lqr_gain`` and
+``observation_filter.residual_scale``: its action is lqg's, ``-lqr_gain ·
+(estimate less the bias, actions in flight)``, plus the scale times the
+network's, clipped to [-1, 1].
 
 The ``.npz`` file holds the arrays and a ``metadata`` entry of JSON text (the
 layers, the task it was trained on, where it came from); it loads with
@@ -60,6 +64,10 @@ its mean with tanh and rescales."""
 
 
 FILTER_ARRAYS = ("a", "b", "c", "gain", "start_gain")
+RESIDUAL_ARRAY = "lqr_gain"
+"""A residual policy on lqg's (train.py's ``lqg_residual``) array ``filter.lqr_gain``: lqg's feedback gain on the
+estimate less the bias, then the actions in flight; the metadata's ``observation_filter.residual_scale`` scales the
+network's action before it is added to lqg's."""
 """The arrays of a filtered policy's Kalman filter, each stored as ``filter.NAME`` (:mod:`segway_gym.sim.filtering`)."""
 MAX_DELAY = 1000
 """The longest delay, in steps, a filtered policy's actions in flight may span."""
@@ -122,6 +130,11 @@ class ExportedPolicy:
         self.filter = {key: self.arrays[f"filter.{key}"].astype(np.float64) for key in FILTER_ARRAYS} \
             if "observation_filter" in metadata else None
         """A filtered policy's Kalman filter (its arrays by name), or None."""
+        self.residual = None
+        """A residual policy's (lqr gain, scale), or None (:data:`RESIDUAL_ARRAY`)."""
+        if self.filter is not None and f"filter.{RESIDUAL_ARRAY}" in self.arrays:
+            self.residual = (self.arrays[f"filter.{RESIDUAL_ARRAY}"].astype(np.float64),
+                             float(metadata["observation_filter"]["residual_scale"]))
         if self.filter is not None:
             size, delay = len(self.filter["a"]), int(metadata["observation_filter"]["action_delay"])
             self.filter_slices = (slice(start, start + size), slice(start + size, start + size + delay),
@@ -143,8 +156,9 @@ class ExportedPolicy:
         arrays = {"obs_offset": np.asarray(offset, dtype=np.float64), "obs_scale": np.asarray(scale, np.float64),
                   "action_low": np.asarray(low, dtype=np.float64), "action_high": np.asarray(high, np.float64)}
         if observation_filter is not None:
-            described = {key: value for key, value in observation_filter.items() if key not in FILTER_ARRAYS}
-            arrays.update({f"filter.{key}": np.asarray(observation_filter[key], np.float64) for key in FILTER_ARRAYS})
+            carried = FILTER_ARRAYS + ((RESIDUAL_ARRAY,) if RESIDUAL_ARRAY in observation_filter else ())
+            described = {key: value for key, value in observation_filter.items() if key not in carried}
+            arrays.update({f"filter.{key}": np.asarray(observation_filter[key], np.float64) for key in carried})
             metadata["observation_filter"] = {"kind": "kalman", **described}
         ops = []
         for index, (op, *args) in enumerate(layers):
@@ -249,6 +263,16 @@ class ExportedPolicy:
                 raise ExportError(f"observation_filter: filter.{key} must have shape {shape} for an estimate of "
                                   f"{max(size, 4)} states (the four read ones first), got "
                                   f"{arrays[f'filter.{key}'].shape}")
+        scale, gain = described.get("residual_scale"), arrays.get(f"filter.{RESIDUAL_ARRAY}")
+        if (scale is None) != (gain is None):
+            raise ExportError(f"observation_filter: a residual policy needs both residual_scale and the array "
+                              f"filter.{RESIDUAL_ARRAY}, got {'only the scale' if gain is None else 'only the gain'}")
+        if scale is not None:
+            if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale <= 2:
+                raise ExportError(f"observation_filter: residual_scale must be a number in (0, 2], got {scale!r}")
+            if gain.shape != (size - 1 + delay,):
+                raise ExportError(f"observation_filter: filter.{RESIDUAL_ARRAY} must have shape ({size - 1 + delay},) "
+                                  f"(the estimate less the bias, then the actions in flight), got {gain.shape}")
         if arrays["obs_offset"].shape[0] < 4 or arrays["action_low"].shape[0] != 1:
             raise ExportError("observation_filter: a filter reads x, phi, x_dot, phi_dot and follows one motor's "
                               "command; this policy observes "
@@ -356,6 +380,11 @@ class ExportedPolicy:
             actions = (low + 0.5 * (x.astype(np.float64) + 1.0) * (high - low)).astype(np.float32)
         if self.filter is not None:  # the estimate follows the command the motor gets this step
             in_flight = self._filter_state(state.astype(np.float64))[1]
+            if self.residual is not None:  # lqg's action on the estimate, and the network's scaled on top
+                gain, scale = self.residual
+                feedback = np.concatenate([estimate[:, :-1], in_flight], axis=1)
+                residual = np.clip(actions[:, :1].astype(np.float64), -1.0, 1.0)
+                actions = np.clip(-(feedback @ gain)[:, None] + scale * residual, -1.0, 1.0).astype(np.float32)
             commanded = np.clip(actions[:, 0].astype(np.float64), -1.0, 1.0)
             in_flight, command = filtering.shift(in_flight, commanded)
             estimate = filtering.predict(estimate, command, self.filter["a"], self.filter["b"])

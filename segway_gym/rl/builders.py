@@ -92,12 +92,13 @@ def make_vec_env(config: dict, env_kwargs: dict, monitor: Path):
 def filter_observations(venv, hyperparams: dict, env_kwargs: dict):
     """``venv`` with its readings replaced by a Kalman filter's estimate where ``observation_filter: kalman`` asks
     for it (:class:`segway_gym.rl.sb3.KalmanObservation`, designed for the training env's task; before any
-    normalisation, which then sees the estimates), or as it is."""
+    normalisation, which then sees the estimates; with ``lqg_residual``, the agent's actions residuals on lqg's), or
+    as it is."""
     if hyperparams.get("observation_filter") != "kalman":
         return venv
     from segway_gym.rl.sb3 import KalmanObservation
 
-    return KalmanObservation(venv, env_kwargs)
+    return KalmanObservation(venv, env_kwargs, hyperparams.get("lqg_residual"))
 
 
 def stack_frames(venv, hyperparams: dict):

@@ -42,11 +42,12 @@ from segway_gym.sim.validation import importable_class
 HYPERPARAMS_DIR = Path(__file__).resolve().parent.parent / "hyperparams"
 SCRIPT_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "eval_freq", "eval_episodes", "checkpoint_freq",
                "eval_roa", "eval_conditions", "eval_condition_episodes", "train_env_kwargs", "curriculum",
-               "env_wrapper", "env_kwargs", "noise_type", "noise_std", "frame_stack", "observation_filter")
+               "env_wrapper", "env_kwargs", "noise_type", "noise_std", "frame_stack", "observation_filter",
+               "lqg_residual")
 SCRIPT_SECTION = "train.py"
 """The top-level key of a hyperparameter file that holds train.py's own settings (RL Zoo reads only env ids)."""
 TRAIN_PY_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq", "eval_roa", "eval_conditions",
-                 "eval_condition_episodes", "train_env_kwargs", "curriculum", "observation_filter")
+                 "eval_condition_episodes", "train_env_kwargs", "curriculum", "observation_filter", "lqg_residual")
 """The keys of :data:`SCRIPT_KEYS` that RL Zoo does not know: a file RL Zoo reads keeps them in its train.py
 section."""
 SEARCH_SECTION = "search"
@@ -197,6 +198,15 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     if hp.get("observation_filter") is not None and hp["observation_filter"] not in OBSERVATION_FILTERS:
         raise ConfigError(f"observation_filter must be one of {', '.join(OBSERVATION_FILTERS)} (or left out), "
                           f"got {hp['observation_filter']!r}")
+    if hp.get("lqg_residual") is not None:
+        from segway_gym.control.estimation import check_residual_scale
+
+        if hp.get("observation_filter") != "kalman":
+            raise ConfigError("lqg_residual needs observation_filter: kalman (the residual acts on lqg's estimate)")
+        try:
+            hp["lqg_residual"] = check_residual_scale(hp["lqg_residual"])
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
     if not isinstance(hp.get("eval_roa", False), bool):
         raise ConfigError(f"eval_roa must be true or false, got {hp['eval_roa']!r}")
     if hp.get("eval_conditions") is not None:

@@ -203,13 +203,14 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
 def run_policy(policy: SB3Policy, hyperparams: dict | None, env_kwargs: dict):
     """``policy`` as its run acts: behind a Kalman filter designed for ``env_kwargs``'s task where the run was
     trained with ``observation_filter: kalman`` (:class:`segway_gym.control.estimation.FilteredPolicy`, which
-    the evaluations design anew for each condition they run), else as it is."""
+    the evaluations design anew for each condition they run; a residual on lqg's action with ``lqg_residual``), else
+    as it is."""
     if (hyperparams or {}).get("observation_filter") != "kalman":
         return policy
     from segway_gym.control.estimation import FilteredPolicy
     from segway_gym.control.evaluation import designed_for
 
-    return FilteredPolicy(policy, designed_for(env_kwargs))
+    return FilteredPolicy(policy, designed_for(env_kwargs), residual_scale=hyperparams.get("lqg_residual"))
 
 
 def critic_state_columns(config: dict | None) -> int:

@@ -141,16 +141,18 @@ class KalmanObservation(VecEnvWrapper):
     (:class:`segway_gym.control.estimation.KalmanReadings`, designed for ``env_kwargs``'s task): the training
     env of a run with ``observation_filter: kalman``, as :class:`~segway_gym.control.estimation.FilteredPolicy`
     filters in evaluation. The filter follows the actions each env is given; an env that ends starts its
-    filter anew, and its ``terminal_observation`` is filtered as the episode's last.
+    filter anew, and its ``terminal_observation`` is filtered as the episode's last. With ``residual_scale``
+    (``lqg_residual``) the agent's actions are residuals: each env is given lqg's action plus the scaled residual.
     """
 
-    def __init__(self, venv: VecEnv, env_kwargs: dict):
+    def __init__(self, venv: VecEnv, env_kwargs: dict, residual_scale: float | None = None):
         from segway_gym.control.estimation import KalmanReadings
         from segway_gym.control.evaluation import designed_for
         from segway_gym.envs.task import SegwayTask
 
         super().__init__(venv)
-        self.readings = KalmanReadings(SegwayTask.from_kwargs(**designed_for(env_kwargs)))
+        self.readings = KalmanReadings(SegwayTask.from_kwargs(**designed_for(env_kwargs)),
+                                       residual_scale=residual_scale)
         self.readings.reset(self.num_envs)
 
     def reset(self) -> np.ndarray:
@@ -158,6 +160,8 @@ class KalmanObservation(VecEnvWrapper):
         return self.readings.observe(self.venv.reset())
 
     def step_async(self, actions: np.ndarray) -> None:
+        if self.readings.residual_scale is not None:  # the agent's actions are residuals on lqg's (lqg_residual)
+            actions = self.readings.command(actions).astype(np.float32)[:, None]
         self.readings.act(actions)
         self.venv.step_async(actions)
 
