@@ -374,7 +374,7 @@ def test_the_filtered_config_is_the_asymmetric_config_behind_the_filter_on_the_t
     assert own == {**base_own, "observation_filter": "kalman"}
 
 
-def test_the_residual_config_is_the_filtered_config_with_the_residual_on_the_default_sensor():
+def test_the_residual_config_is_the_filtered_config_with_the_residual_on_the_robust_default():
     import yaml
 
     from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION
@@ -383,4 +383,4 @@ def test_the_residual_config_is_the_filtered_config_with_the_residual_on_the_def
     residual = yaml.safe_load((HYPERPARAMS_DIR / "residual" / "ppo.yml").read_text())
     assert residual["SegwayRobust-v0"] == filtered["SegwayRobust-v0"]
     own, base = residual[SCRIPT_SECTION]["SegwayRobust-v0"], filtered[SCRIPT_SECTION]["SegwayRobust-v0"]
-    assert own == {**base, "lqg_residual": 0.5, "train_env_kwargs": {"reset_noise": [2.0, 0.1, 0.1, 0.1]}}
+    assert own == {**{k: v for k, v in base.items() if k != "train_env_kwargs"}, "lqg_residual": 0.5}

@@ -35,9 +35,10 @@ train.py:
     observation_filter: kalman
     # Half the action range: room to correct lqg anywhere, not to replace it outright (0.25 was no better).
     lqg_residual: 0.5
-    # Wide starts on the robust default's own sensor: lqg already copes with heavy noise by its filter, and
-    # what a residual can add is on the machines it meets most. On seed 0, which only tuning used, at 400k
-    # steps (100 starts of seed 100): this gave 0.00625 per step on the robust default (lqg 0.00636) and
-    # lqg's success on the 50x cells; trained on the 30x sensor, the residual cost 0.00664.
-    train_env_kwargs: {reset_noise: [2.0, 0.1, 0.1, 0.1]}
+    # No train_env_kwargs: the robust default's own starts and sensor. lqg already copes with heavy noise by
+    # its filter; what a residual can add is on the machines and starts it meets most. Tuned on seed 0 only
+    # (100 starts of seed 100): trained so, its best model (860k steps) paid 0.00615 per step on the robust
+    # default (lqg 0.00636) and balanced lqg's share or more of the 50x cells. From filtered/ppo.yml's wide
+    # starts on the 30x sensor the residual paid 0.00664; from the wide starts alone it drifted after 250k
+    # steps to 4x lqg's cost on seeds 3-5 (docs/results.md).
     eval_conditions: [robust_sensor_50, sensor_noise_50_robust, imu_noise_50_robust]
