@@ -362,12 +362,19 @@ def test_two_workers_share_a_postgresql_study(postgres, tmp_path):
     result = tune("--algo", "ppo", "--trials", "4", "--study", "pg", "--out", str(out), "--workers", "2",
                   "--storage", postgres, "--pruner", "none", "--sampler-seed", "0", *TINY)
     assert result.returncode == 0, result.stderr + result.stdout
-    names, study = states(postgres, "pg")
+    storage = optuna.storages.RDBStorage(postgres)
+    try:
+        check_shared_study(*states(storage, "pg"), result.stdout)
+    finally:  # close the pooled connections here: left to the garbage collector, they warn in a later test
+        storage.engine.dispose()
+
+
+def check_shared_study(names, study, stdout):
     assert names == ["COMPLETE"] * 4  # every trial recorded once, none lost
     assert sorted(t.number for t in study.trials) == [0, 1, 2, 3]
     folders = sorted(Path(t.user_attrs["run_dir"]).name for t in study.trials)
     assert folders == [f"trial_{n:04d}" for n in range(4)]
-    assert {line.split(" (worker ")[1][0] for line in result.stdout.splitlines() if line.startswith("trial ")} \
+    assert {line.split(" (worker ")[1][0] for line in stdout.splitlines() if line.startswith("trial ")} \
         == {"0", "1"}  # both workers ran trials
     # The best trial is the one a single worker would report for the same trials.
     single = optuna.create_study(direction="minimize")
