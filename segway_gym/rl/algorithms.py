@@ -5,7 +5,8 @@ from __future__ import annotations
 from segway_gym.errors import PolicyError
 
 ALGORITHMS = ("ppo", "sac", "td3", "a2c", "ppo_lstm")
-"""SB3's PPO, SAC, TD3 and A2C, and sb3-contrib's RecurrentPPO as ``ppo_lstm`` (RL Baselines3 Zoo's name)."""
+"""SB3's PPO (as :class:`~segway_gym.rl.parallel.BatchPPO`, its rollout made for large batches), SAC, TD3 and A2C,
+and sb3-contrib's RecurrentPPO as ``ppo_lstm`` (RL Baselines3 Zoo's name)."""
 RECURRENT = ("ppo_lstm",)
 """The algorithms whose policies keep a state (an LSTM's) from step to step."""
 
@@ -20,6 +21,10 @@ def algorithm_class(algo: str):
         except ImportError:
             raise PolicyError('ppo_lstm needs sb3-contrib: pip install "segway-gym[train]"') from None
         return RecurrentPPO
+    if algo.lower() == "ppo":
+        from segway_gym.rl.parallel import BatchPPO
+
+        return BatchPPO
     import stable_baselines3
 
     return getattr(stable_baselines3, algo.upper())

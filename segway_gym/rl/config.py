@@ -34,17 +34,33 @@ def check_seed(value, name: str = "--seed") -> int:
         raise ConfigError(str(error)) from None
 
 
+TRAINING_DEVICES = ("cpu", "cuda")
+"""The kinds of device a run trains on (``cuda:N`` picks a GPU), or ``auto``: SB3's, the GPU when there is one."""
+
+
 def check_device(value, name: str = "--device") -> str:
-    """A device torch and SB3 take (``cpu``, ``cuda``, ``cuda:1``, ``auto``...), or a one-line ConfigError."""
+    """A device a run can train on: ``cpu``, ``cuda`` (``cuda:1``...) where torch sees that GPU, or ``auto``; a
+    one-line ConfigError otherwise (torch knows more kinds, such as ``meta`` or ``mps``, that SB3 cannot train on,
+    and ``cuda`` without a GPU would train on the CPU and record cuda)."""
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{name} must be a device name such as cpu, cuda or auto, got {value!r}")
-    if value != "auto":
-        import torch
+    if value == "auto":
+        return value
+    import torch
 
-        try:
-            torch.device(value)
-        except (RuntimeError, ValueError) as error:
-            raise ConfigError(f"{name} {value!r}: not a device torch knows ({str(error).splitlines()[0]})") from None
+    try:
+        device = torch.device(value)
+    except (RuntimeError, ValueError) as error:
+        raise ConfigError(f"{name} {value!r}: not a device torch knows ({str(error).splitlines()[0]})") from None
+    if device.type not in TRAINING_DEVICES:
+        raise ConfigError(f"{name} {value!r}: a run trains on {' or '.join(TRAINING_DEVICES)} (or auto), not "
+                          f"{device.type}")
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0 or (device.index or 0) >= count:
+            found = f"{count} GPU{'s' if count != 1 else ''}" if count else "no GPU"
+            raise ConfigError(f"{name} {value!r}: torch sees {found} here (a CPU build of torch, or no driver); "
+                              f"use --device cpu")
     return value
 
 

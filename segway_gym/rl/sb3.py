@@ -22,18 +22,21 @@ from segway_gym.envs.task import STATE_NAMES as PLANAR_STATE
 from segway_gym.sim.two_wheel import STATE_NAMES as TWO_WHEEL_STATE
 
 
-def _per_env(info: dict, num_envs: int) -> list[dict[str, Any]]:
-    """A vector env's info (arrays over the envs, and dicts of them) as one dict of floats per env."""
-    infos: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+def _rows(info: dict, rows: np.ndarray) -> list[dict[str, Any]]:
+    """A vector env's info (arrays over the envs, and dicts of them) as one dict of floats for each env of
+    ``rows`` (those a ``_key`` mask leaves out lack ``key``)."""
+    infos: list[dict[str, Any]] = [{} for _ in rows]
     for key, values in info.items():
         if key.startswith("_"):
             continue
         mask = info.get(f"_{key}")
-        for i in range(num_envs) if mask is None else np.flatnonzero(mask):
+        for infos_i, i in zip(infos, rows.tolist(), strict=True):
+            if mask is not None and not mask[i]:
+                continue
             if isinstance(values, dict):
-                infos[i][key] = {name: float(column[i]) for name, column in values.items()}
+                infos_i[key] = {name: float(column[i]) for name, column in values.items()}
             else:
-                infos[i][key] = float(values[i])
+                infos_i[key] = float(values[i])
     return infos
 
 
@@ -45,7 +48,12 @@ class SegwaySB3VecEnv(VecEnv):
     SB3 resets an env in the same step that ends it: the returned observation
     is the new start, ``infos[i]["terminal_observation"]`` the last one, and
     ``infos[i]["TimeLimit.truncated"]`` says the end was the time limit. The
-    vector env's partial ``reset_mask`` reset gives exactly that. ``seed(s)``
+    vector env's partial ``reset_mask`` reset gives exactly that. Only the envs
+    that ended get an info of their own (their last step's info as floats, the
+    new episode's machine under ``params`` where machines are drawn); the others'
+    are empty, since a dict per env and step costs more than the physics at
+    thousands of envs. The batch's info of the last step, arrays over the envs,
+    is ``last_info``. ``seed(s)``
     takes effect at the next ``reset()``, as for SB3's own VecEnvs.
 
     ``observe_state=True`` appends each env's true state (the batch's ``state``:
@@ -70,6 +78,7 @@ class SegwaySB3VecEnv(VecEnv):
         self.render_mode = self.venv.render_mode
         self._seed = seed
         self._actions: np.ndarray | None = None
+        self.last_info: dict[str, Any] = {}
 
     def reset(self) -> np.ndarray:
         obs, _ = self.venv.reset(seed=self._seed)
@@ -91,19 +100,24 @@ class SegwaySB3VecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        self.last_info = info
         obs = self._with_state(obs)
         done = terminated | truncated
-        infos = _per_env(info, self.num_envs)
+        # Infos only for the envs that ended: one dict per env per step of every key cost more than the physics
+        # at thousands of envs (the batch's arrays stay in ``last_info``).
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():
-            for i in np.flatnonzero(done):
-                infos[i]["terminal_observation"] = obs[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            ended = np.flatnonzero(done)
+            for i, values in zip(ended.tolist(), _rows(info, ended), strict=True):
+                infos[i] = values
+                values["terminal_observation"] = obs[i].copy()
+                values["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             reset_obs, reset_info = self.venv.reset(options={"reset_mask": done})
             obs[done] = self._with_state(reset_obs)[done]
             if PARAMS_INFO in reset_info:  # the new episodes' machines
-                for i, params in enumerate(_per_env({PARAMS_INFO: reset_info[PARAMS_INFO]}, self.num_envs)):
-                    if done[i]:
-                        infos[i].update(params)
+                for i, values in zip(ended.tolist(), _rows({PARAMS_INFO: reset_info[PARAMS_INFO]}, ended),
+                                     strict=True):
+                    infos[i].update(values)
         return obs, reward.astype(np.float32), done, infos
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
