@@ -360,18 +360,30 @@ def test_a_filtered_run_trains_resumes_exports_and_evaluates_behind_its_filter(t
 
 
 def test_the_filtered_config_is_the_asymmetric_config_behind_the_filter_on_the_task_weights():
+    """serial/filtered/ppo.yml (which trained the shipped agent) is the asymmetric one behind the filter; the
+    packaged filtered/ppo.yml is that with the parallel trainer's batch, and nothing else changed."""
     import yaml
 
     from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION
 
     asymmetric = yaml.safe_load((HYPERPARAMS_DIR / "asymmetric" / "ppo.yml").read_text())
-    filtered = yaml.safe_load((HYPERPARAMS_DIR / "filtered" / "ppo.yml").read_text())
-    entry, base = filtered["SegwayRobust-v0"], asymmetric["SegwayRobust-v0"]
+    serial = yaml.safe_load((HYPERPARAMS_DIR / "serial" / "filtered" / "ppo.yml").read_text())
+    entry, base = serial["SegwayRobust-v0"], asymmetric["SegwayRobust-v0"]
     assert {key for key in entry.keys() | base.keys() if entry.get(key) != base.get(key)} == {"env_wrapper"}
     assert entry["env_wrapper"] == [{"segway_gym.envs.wrappers.ShapedReward": {"alive_bonus": 2.0}},
                                     base["env_wrapper"][1]]
-    own, base_own = filtered[SCRIPT_SECTION]["SegwayRobust-v0"], asymmetric[SCRIPT_SECTION]["SegwayRobust-v0"]
+    own, base_own = serial[SCRIPT_SECTION]["SegwayRobust-v0"], asymmetric[SCRIPT_SECTION]["SegwayRobust-v0"]
     assert own == {**base_own, "observation_filter": "kalman"}
+    parallel = yaml.safe_load((HYPERPARAMS_DIR / "filtered" / "ppo.yml").read_text())
+    changed, was = parallel["SegwayRobust-v0"], serial["SegwayRobust-v0"]
+    assert {key for key in changed.keys() | was.keys() if changed.get(key) != was.get(key)} == {
+        "n_timesteps", "n_envs", "n_steps", "batch_size", "policy_kwargs"}
+    from segway_gym.rl.hyperparams import parse_python_dict
+
+    faster = parse_python_dict(changed["policy_kwargs"], "policy_kwargs")
+    assert faster.pop("optimizer_kwargs") == {"eps": 1e-5, "fused": True}  # SB3's Adam, in one kernel
+    assert faster == parse_python_dict(was["policy_kwargs"], "policy_kwargs")
+    assert parallel[SCRIPT_SECTION]["SegwayRobust-v0"] == {**own, "eval_freq": 500000}
 
 
 def test_the_residual_config_is_the_filtered_config_with_the_residual_on_the_robust_default():

@@ -183,3 +183,53 @@ def test_cuda_without_a_gpu_is_refused_rather_than_trained_on_the_cpu(tmp_path):
                         "--no-progress")
     assert result.returncode == 2 and "--device 'cuda': torch sees no GPU" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["Segway-v0", "SegwayPath-v0"])
+def test_the_packaged_parallel_run_trains_resumes_after_kill_9_and_exports_equal_to_predict(env_id, tmp_path):
+    """The packaged configuration (its thousands of envs, large minibatches) through everything a run does:
+    killed by SIGKILL after its first evaluation, resumed to the end with nothing lost, then scored and exported
+    (.npz, .onnx, .c), each export equal to SB3's predict on the model's own observations."""
+    import signal
+    import time
+
+    from conftest import run_script, start_script
+
+    from segway_gym.export import load_policy
+    from segway_gym.rl.folder import RunFolder
+    from segway_gym.rl.hyperparams import load_hyperparams
+    from tests.test_export import compile_c
+
+    hp = load_hyperparams("ppo", env_id)
+    rollout = hp["n_envs"] * hp["n_steps"]
+    assert hp["n_envs"] >= 64 and hp["batch_size"] >= 512  # what makes it the parallel trainer's
+    out = tmp_path / "run"
+    args = ["--algo", "ppo", "--env", env_id, "--timesteps", str(4 * rollout), "--eval-freq", str(rollout),
+            "--eval-episodes", "3", "--no-progress", "--out", str(out)]
+    process = start_script("train.py", *args)
+    deadline = time.time() + 240
+    while len(RunFolder(out).evaluations()) < 1 and process.poll() is None:
+        assert time.time() < deadline, "no evaluation in time"
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.communicate()
+    before = RunFolder(out).evaluations()
+    resumed = run_script("train.py", "--resume", str(out), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr
+    after = RunFolder(out).evaluations()
+    steps = [int(float(row["timesteps"])) for row in after]
+    assert steps == sorted(set(steps)) and steps[-1] >= 4 * rollout
+    assert all(row["timesteps"] in {r["timesteps"] for r in after + RunFolder(out).evaluations(
+        "evaluations_abandoned.csv")} for row in before)
+    scored = run_script("evaluate.py", str(out / "best_model.zip"), "lqr", "--episodes", "3", "--no-plots")
+    assert scored.returncode == 0, scored.stderr
+    model = PPO.load(out / "best_model.zip", device="cpu")
+    observations = np.random.default_rng(0).normal(size=(300, model.observation_space.shape[0])).astype(np.float32)
+    expected = model.predict(observations * 0.3, deterministic=True)[0]
+    for suffix in (".npz", ".onnx", ".c"):
+        exported = run_script("export.py", str(out / "best_model.zip"), "--out", str(tmp_path / f"policy{suffix}"))
+        assert exported.returncode == 0, exported.stderr
+        policy = (compile_c(tmp_path / "policy.c", actions=expected.shape[1]) if suffix == ".c"
+                  else load_policy(tmp_path / f"policy{suffix}"))
+        np.testing.assert_allclose(policy(observations * 0.3), expected, rtol=0, atol=1e-5, err_msg=suffix)

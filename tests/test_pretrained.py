@@ -26,9 +26,12 @@ def test_every_registered_env_ships_ppo_and_sac():
 def test_manifest_says_how_each_was_trained(env_id, algo):
     entry = pretrained.entry(env_id, algo)
     training = entry["training"]
-    # An agent is named by its algorithm, or, trained with a variant's file, by the algorithm and the variant.
+    # An agent is named by its algorithm, or, trained with a variant's file, by the algorithm and the variant;
+    # serial/ holds the packaged files as they were before the parallel trainer.
     assert training["env_id"] == env_id
-    assert algo == training["algo"] if not training.get("hyperparams") else algo.startswith(training["algo"] + "-")
+    variant = (training.get("hyperparams") or "").removeprefix("serial/")
+    default = variant in ("", f"{training['algo']}.yml")
+    assert algo == training["algo"] if default else algo.startswith(training["algo"] + "-")
     assert isinstance(training["seed"], int) and training["steps"] > 0
     assert len(training["commit"].split("-")[0]) == 40 and not training["commit"].endswith("dirty")
     command = training["command"].split()

@@ -331,7 +331,7 @@ def test_the_condition_check_plays_each_condition_as_the_suite_does():
 def test_the_region_of_attraction_config_is_the_packaged_segway_config_trained_wide():
     from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION
 
-    packaged = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    packaged = yaml.safe_load((HYPERPARAMS_DIR / "serial" / "ppo.yml").read_text())  # what roa started from
     roa = yaml.safe_load((HYPERPARAMS_DIR / "roa" / "ppo.yml").read_text())
     differ = {key for key in packaged["Segway-v0"].keys() | roa["Segway-v0"].keys()
               if packaged["Segway-v0"].get(key) != roa["Segway-v0"].get(key)}
@@ -367,7 +367,7 @@ def test_the_history_config_is_the_robust_bias_config_with_a_history_of_eight_re
 def test_the_robust_bias_config_is_the_packaged_robust_config_with_its_changes_named():
     from segway_gym.rl.hyperparams import HYPERPARAMS_DIR, SCRIPT_SECTION, load_hyperparams
 
-    packaged = load_hyperparams("ppo", "SegwayRobust-v0")
+    packaged = load_hyperparams("ppo", "SegwayRobust-v0", HYPERPARAMS_DIR / "serial" / "ppo.yml")
     robust = yaml.safe_load((HYPERPARAMS_DIR / "robust" / "ppo.yml").read_text())
     entry = robust["SegwayRobust-v0"]
     differ = {key for key in packaged.keys() | entry.keys() if packaged.get(key) != entry.get(key)}

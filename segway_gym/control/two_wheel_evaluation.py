@@ -112,10 +112,28 @@ def evaluate(policies: dict, env_id: str, env_kwargs: dict, episodes: int, seed:
     return results, rollouts
 
 
+TASK_RATIOS = {"rms_cross_track": "rms_cross_track_ratio_to_lqr", "mean_progress": "distance_ratio_to_lqr",
+               "rms_yaw_rate_error": "rms_yaw_rate_error_ratio_to_lqr"}
+"""Each floor task's own measure of how well it is done, and its name relative to LQR's (with pure pursuit on a
+path): the error to the path and the distance along it in the episode, or the yaw-rate error when riding."""
+
+
+def add_lqr_ratios(metrics: dict[str, float], lqr_metrics: dict[str, float]) -> dict[str, float]:
+    """The planar ratios of return and cost (:func:`~segway_gym.control.evaluation.add_lqr_ratios`), and those of
+    :data:`TASK_RATIOS` that the task has (finite for both), relative to LQR's on the same episodes."""
+    from segway_gym.control.evaluation import add_lqr_ratios as return_and_cost
+
+    ratios = return_and_cost(metrics, lqr_metrics)
+    for key, name in TASK_RATIOS.items():
+        ours, theirs = metrics.get(key, float("nan")), lqr_metrics.get(key, float("nan"))
+        if np.isfinite(ours) and np.isfinite(theirs) and theirs != 0:
+            ratios[name] = ours / theirs
+    return ratios
+
+
 def score_against_lqr(policy, env_kwargs: dict, episodes: int, seed: int) -> dict[str, float]:
     """:func:`summarize` of ``policy`` on ``episodes`` episodes seeded by ``seed``, with its ratios to the
-    two-wheeled LQR on the same episodes (the planar :func:`~segway_gym.control.evaluation.add_lqr_ratios`)."""
-    from segway_gym.control.evaluation import add_lqr_ratios
+    two-wheeled LQR on the same episodes (:func:`add_lqr_ratios`)."""
     from segway_gym.control.two_wheel_control import two_wheel_baseline
 
     lqr = summarize(rollout(two_wheel_baseline("lqr", env_kwargs), env_kwargs, episodes, seed))

@@ -134,7 +134,8 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
         def evaluate(self) -> dict:
             normalizer = self.vecnormalize()
             policy = run_policy(SB3Policy(self.model, normalizer, hp.get("frame_stack", 1)), hp, env_kwargs)
-            metrics = evaluation.add_lqr_ratios(self.measure(policy), self.lqr)
+            ratios = two_wheel_evaluation.add_lqr_ratios if self.two_wheel else evaluation.add_lqr_ratios
+            metrics = ratios(self.measure(policy), self.lqr)
             if self.roa is not None:
                 metrics.update(self.roa.measure(policy))
             if self.conditions is not None:

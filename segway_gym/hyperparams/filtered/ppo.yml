@@ -9,8 +9,13 @@
 #       --out runs/ppo_filtered
 # RL Baselines3 Zoo knows neither the filter nor the state columns: under it this is a plain PPO.
 SegwayRobust-v0:
-  n_timesteps: 1.0e+6
-  n_envs: 8
+  # The parallel trainer's: 256 envs x 64 steps a rollout, 10 epochs over minibatches of 2048 (4M steps,
+  # about 4 minutes here). On seed 0, which only tuning used, the best model (2.5M steps) balanced 99-100%
+  # of every realistic cell of the suite (each axis's first three levels) at 0.0061 per step on the
+  # robust default (lqg 0.0064); the configuration of 8 envs that trained pretrained:SegwayRobust-v0/
+  # ppo-filtered (1M steps, 24 minutes) is in its manifest entry.
+  n_timesteps: 4.0e+6
+  n_envs: 256
   policy: segway_gym.rl.asymmetric.AsymmetricMirrorActorCriticPolicy
   normalize: false
   # The task's own weights: the filter takes the bias out, so the stiff position term that held it
@@ -21,8 +26,8 @@ SegwayRobust-v0:
   env_wrapper:
     - segway_gym.envs.wrappers.ShapedReward: {alive_bonus: 2.0}
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
-  n_steps: 256
-  batch_size: 256
+  n_steps: 64
+  batch_size: 2048
   n_epochs: 10
   gamma: 0.995
   gae_lambda: 0.95
@@ -30,10 +35,12 @@ SegwayRobust-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh)"
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh,
+    optimizer_kwargs=dict(eps=1e-5, fused=True))"
 
 train.py:
   SegwayRobust-v0:
+    eval_freq: 500000
     observation_filter: kalman
     # The history agent's: robust/ppo.yml's wide starts, on the sensor of the suite's "robust, sensor
     # 30x" cell, the best model chosen on the heaviest noise cells.

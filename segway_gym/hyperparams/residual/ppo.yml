@@ -7,8 +7,11 @@
 #       --out runs/ppo_residual
 # RL Baselines3 Zoo knows neither the filter nor the residual: under it this is a plain PPO.
 SegwayRobust-v0:
-  n_timesteps: 1.0e+6
-  n_envs: 8
+  # filtered/ppo.yml's parallel settings (256 envs x 64 steps a rollout, 10 epochs over minibatches of
+  # 2048, 4M steps), not searched for the residual; the configuration of 8 envs that trained
+  # pretrained:SegwayRobust-v0/ppo-residual (1M steps) is in its manifest entry.
+  n_timesteps: 4.0e+6
+  n_envs: 256
   policy: segway_gym.rl.asymmetric.AsymmetricMirrorActorCriticPolicy
   normalize: false
   # The task's own weights: the filter takes the bias out, so the stiff position term that held it
@@ -19,8 +22,8 @@ SegwayRobust-v0:
   env_wrapper:
     - segway_gym.envs.wrappers.ShapedReward: {alive_bonus: 2.0}
     - segway_gym.envs.wrappers.ShorterEpisodes: {max_episode_steps: 250}
-  n_steps: 256
-  batch_size: 256
+  n_steps: 64
+  batch_size: 2048
   n_epochs: 10
   gamma: 0.995
   gae_lambda: 0.95
@@ -28,10 +31,12 @@ SegwayRobust-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh)"
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[64, 64], activation_fn=nn.Tanh,
+    optimizer_kwargs=dict(eps=1e-5, fused=True))"
 
 train.py:
   SegwayRobust-v0:
+    eval_freq: 500000
     observation_filter: kalman
     # Half the action range: room to correct lqg anywhere, not to replace it outright (0.25 was no better).
     lqg_residual: 0.5
