@@ -104,4 +104,6 @@ def test_an_asymmetric_run_trains_resumes_exports_and_evaluates_on_the_sensors(t
     assert model.observation_space.shape == (9,) and model.policy.actor_observation_size == 5
     sensors = np.random.default_rng(0).normal(size=(50, 5)).astype(np.float32)
     full = np.concatenate([sensors, np.random.default_rng(1).normal(size=(50, 4)).astype(np.float32)], axis=1)
-    np.testing.assert_array_equal(safe(sensors), np.clip(model.predict(full, deterministic=True)[0], -1, 1))
+    # (its actor runs as arrays, SB3Policy's fast path: equal to predict to float32 rounding, as every export is)
+    np.testing.assert_allclose(safe(sensors), np.clip(model.predict(full, deterministic=True)[0], -1, 1),
+                               rtol=0, atol=1e-5)

@@ -233,3 +233,24 @@ def test_the_packaged_parallel_run_trains_resumes_after_kill_9_and_exports_equal
         policy = (compile_c(tmp_path / "policy.c", actions=expected.shape[1]) if suffix == ".c"
                   else load_policy(tmp_path / f"policy{suffix}"))
         np.testing.assert_allclose(policy(observations * 0.3), expected, rtol=0, atol=1e-5, err_msg=suffix)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+def test_a_policy_acts_through_its_arrays_as_predict_does(algo):
+    """SB3Policy's fast path (the actor as arrays, what each training evaluation and evaluate.py run): equal to
+    SB3's predict and clip, with VecNormalize's statistics, to float32 rounding; ten times cheaper a call."""
+    from stable_baselines3 import SAC, TD3
+
+    from segway_gym.rl.models import SB3Policy
+
+    venv = VecNormalize(SegwaySB3VecEnv(num_envs=4, seed=0), norm_reward=False)
+    cls = {"ppo": BatchPPO, "sac": SAC, "td3": TD3}[algo]
+    kwargs = {"n_steps": 32, "batch_size": 64} if algo == "ppo" else {"learning_starts": 50}
+    model = cls("MlpPolicy", venv, seed=0, device="cpu", **kwargs)
+    model.learn(256)
+    policy = SB3Policy(model, venv)
+    assert policy._actor is not None
+    raw = np.random.default_rng(0).normal(scale=0.3, size=(500, 4)).astype(np.float32)
+    expected = np.clip(model.predict(venv.normalize_obs(raw), deterministic=True)[0], -1, 1)
+    np.testing.assert_allclose(policy(raw), expected, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(policy(raw[0]), expected[0], rtol=0, atol=1e-5)  # one observation alone

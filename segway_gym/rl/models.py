@@ -41,7 +41,12 @@ class SB3Policy:
     the training env stacked them (:class:`segway_gym.export.history.StackedObservations`, after the
     normalisation); a recurrent policy (``ppo_lstm``) keeps each env's LSTM state, as RecurrentPPO's ``predict``
     takes it, from the zeros of an episode's start. ``reset(num_envs)`` starts new histories and states, as the
-    evaluation does for every batch of episodes (a batch of another size than the last starts them too)."""
+    evaluation does for every batch of episodes (a batch of another size than the last starts them too).
+
+    A memoryless policy acts through its actor as arrays (:func:`segway_gym.rl.export.from_sb3`, equal to
+    ``predict`` to float32 rounding, as the exports are): a numpy forward pass costs a fraction of SB3's
+    ``predict`` on the few envs of an evaluation. It is a snapshot of the weights as they are when this is made.
+    """
 
     def __init__(self, policy, obs_normalizer=None, frame_stack: int = 1):
         from segway_gym.export.history import StackedObservations
@@ -61,6 +66,15 @@ class SB3Policy:
             self.observation_size = self.actor_size
         self._lstm_state = None
         self._episode_start = np.ones(0, dtype=bool)
+        self._actor = None
+        if not self.recurrent and self.history is None:
+            from segway_gym.export import ExportError
+            from segway_gym.rl.export import from_sb3
+
+            try:
+                self._actor = from_sb3(self.policy, obs_normalizer)
+            except ExportError:  # a policy export cannot write acts through predict
+                pass
 
     def reset(self, num_envs: int) -> None:
         if self.history is not None:
@@ -69,6 +83,8 @@ class SB3Policy:
 
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
+        if self._actor is not None:
+            return np.clip(self._actor(obs[..., :self.actor_size]), -1.0, 1.0)
         single = obs.ndim == 1
         if self.padding:
             sensors = obs[..., :self.actor_size]
