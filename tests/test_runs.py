@@ -101,6 +101,20 @@ def test_kill_before_the_first_evaluation_still_resumes(tmp_path):
     assert (out / "model.zip").is_file()
 
 
+def test_a_resume_back_past_every_evaluation_leaves_a_log_that_takes_the_next(tmp_path):
+    """Killed between its first evaluation and that evaluation's checkpoint, a run resumes from an earlier one:
+    every row goes to the abandoned log, and the emptied log reads as no rows and takes the resumed run's."""
+    from segway_gym.rl.folder import RunFolder
+
+    folder = RunFolder(tmp_path)
+    folder.append_evaluation({"timesteps": 8192, "mean_return": 1.0})
+    assert folder.abandon_after(0) == 1
+    assert folder.evaluations() == []
+    assert [row["timesteps"] for row in folder.evaluations("evaluations_abandoned.csv")] == ["8192"]
+    folder.append_evaluation({"timesteps": 8192, "mean_return": 2.0})
+    assert folder.evaluations() == [{"timesteps": "8192", "mean_return": "2.0"}]
+
+
 def test_a_folder_killed_before_its_config_can_be_trained_into(tmp_path):
     out = tmp_path / "run"
     (out / "monitor").mkdir(parents=True)  # what a run leaves when killed while building

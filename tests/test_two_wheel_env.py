@@ -414,13 +414,20 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
 # Training on the floor ----------------------------------------------------------------------------
 
 def test_a_two_wheeled_run_config_is_checked_before_anything_trains():
+    from pathlib import Path
+
+    import yaml
+
     from segway_gym.errors import ConfigError
     from segway_gym.rl.config import new_config, task_kwargs
 
     config = new_config("ppo", "SegwayPath-v0", ["path_speed:1.5"], 0, "batched", "cpu", 1, None, [])
     assert task_kwargs(config)["goal"] == "path" and task_kwargs(config)["path_speed"] == 1.5
-    assert config["hyperparams"]["train_env_kwargs"] == {"alive_bonus": 3.0, "max_cost": 3.0,
-                                                         "cross_track_weight": 30.0, "heading_weight": 2.0}
+    # The packaged rewards of the path (its YAML's train_env_kwargs) go into the run's config as they are.
+    packaged = yaml.safe_load((Path(segway_gym.__file__).parent / "hyperparams" / "ppo.yml").read_text())
+    rewards = packaged["train.py"]["SegwayPath-v0"]["train_env_kwargs"]
+    assert config["hyperparams"]["train_env_kwargs"] == rewards
+    assert set(rewards) == {"alive_bonus", "max_cost", "cross_track_weight", "heading_weight"}
     with pytest.raises(ConfigError, match="path_speed"):
         new_config("ppo", "SegwayPath-v0", ["path_speed:-1"], 0, "batched", "cpu", 1, None, [])
     with pytest.raises(ConfigError, match="eval_roa"):

@@ -154,8 +154,9 @@ train.py:
   # cross-track weight and 4x the heading weight followed at 3.5 cm, and 6x the yaw-rate weight with
   # 2M steps rode at 0.068 rad/s with 99% success (docs/riding.md has the untuned seeds). The parallel
   # trainer's search (seed 0) followed the path best with 95x the cross-track weight and 2.2x the
-  # heading weight, and rode best with 1.9x the yaw-rate weight and 0.64x the speed weight. The two-wheeled bars are on 100 episodes: so are the evaluations, every
-  # 500k steps (about 10 s of training).
+  # heading weight, and rode best with 1.9x the yaw-rate weight and 0.64x the speed weight. The
+  # two-wheeled bars are on 100 episodes: so are the evaluations, every 500k steps (about 10 s of
+  # training).
   SegwayTurn-v0:
     train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, yaw_rate_weight: 1.9, speed_weight: 0.64}
     eval_freq: 500000

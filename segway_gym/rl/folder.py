@@ -254,7 +254,11 @@ def read_log(path: Path) -> list[dict]:
 
 
 def write_log(path: Path, rows: list[dict]) -> None:
-    """A CSV log, written whole (:func:`atomic_write`); the columns are every row's, in the order they come."""
+    """A CSV log, written whole (:func:`atomic_write`); the columns are every row's, in the order they come. A log
+    of no rows (a resume that went back past every evaluation) is an empty file, which reads as no rows."""
+    if not rows:
+        atomic_write(Path(path), b"")
+        return
     columns = list(dict.fromkeys(key for row in rows for key in row))
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns, restval="")

@@ -43,7 +43,7 @@ class SB3Policy:
     takes it, from the zeros of an episode's start. ``reset(num_envs)`` starts new histories and states, as the
     evaluation does for every batch of episodes (a batch of another size than the last starts them too).
 
-    A memoryless policy acts through its actor as arrays (:func:`segway_gym.rl.export.from_sb3`, equal to
+    A memoryless policy acts through its actor as arrays (:func:`segway_gym.rl.actor.from_sb3`, equal to
     ``predict`` to float32 rounding, as the exports are): a numpy forward pass costs a fraction of SB3's
     ``predict`` on the few envs of an evaluation. It is a snapshot of the weights as they are when this is made.
     """
@@ -69,7 +69,7 @@ class SB3Policy:
         self._actor = None
         if not self.recurrent and self.history is None:
             from segway_gym.export import ExportError
-            from segway_gym.rl.export import from_sb3
+            from segway_gym.rl.actor import from_sb3
 
             try:
                 self._actor = from_sb3(self.policy, obs_normalizer)
