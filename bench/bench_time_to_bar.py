@@ -95,6 +95,19 @@ def time_to_bar(env_id: str, seed: int, out: Path, extra: list[str], full: bool,
     return result
 
 
+def best_model_cell(env_id: str, policies: dict) -> str:
+    """The best model's success and its ratios to LQR's (the family's: return, cost, and on the floor the task's
+    own error and distance) on evaluate.py's 100 episodes."""
+    from segway_gym.control import two_wheel_evaluation
+    from segway_gym.envs.registration import is_two_wheel
+
+    best, lqr = policies["best_model"], policies["lqr"]
+    if is_two_wheel(env_id):
+        best = two_wheel_evaluation.add_lqr_ratios(best, lqr)
+    shown = {key: value for key, value in best.items() if key.endswith("ratio_to_lqr") or key == "success_rate"}
+    return ", ".join(f"{key.replace('_ratio_to_lqr', ' / LQR')} {value:.3g}" for key, value in shown.items())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Segway-v0")
@@ -123,10 +136,7 @@ def main() -> None:
         cells = [str(seed), f"{hit['steps']:,}" if hit else "not met", f"{hit['seconds']:.1f}" if hit else "-",
                  f"{result['steps']:,}, {result['seconds']:.1f}"]
         if args.full:
-            best = result["best"]["policies"]["best_model"]
-            shown = {key: value for key, value in best.items() if key.endswith("ratio_to_lqr") or key == "success_rate"}
-            cells.append(", ".join(f"{key.replace('_ratio_to_lqr', ' / LQR')} {value:.3g}"
-                                   for key, value in shown.items()))
+            cells.append(best_model_cell(args.env, result["best"]["policies"]))
         lines.append("| " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
     (out / "time_to_bar.md").write_text("\n".join(lines) + "\n")

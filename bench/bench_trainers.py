@@ -1,7 +1,7 @@
 """Env-steps/s of PPO training: the shipped configuration, the parallel one, and the same under other trainers.
 
     python bench/bench_trainers.py [--envs Segway-v0 SegwayPath-v0 SegwayRobust-v0] [--rounds 3]
-                                   [--seconds 20] [--threads 1] [--busy] [--rsl-rl]
+                                   [--seconds 20] [--threads 1] [--busy] [--rsl-rl] [--large]
 
 For each env id, in one process and in alternating rounds (so that machine noise
 hits each alike), each trainer learns for about --seconds of wall time with no
@@ -17,6 +17,9 @@ env steps per second of ``model.learn``, rollouts and updates together:
   runs;
 * ``parallel, SB3's loop``: the same configuration with SB3's PPO (its per-env
   rollout loop and numpy buffer): what BatchPPO's own loop adds;
+* ``4096 envs`` and ``4096 envs, SB3's loop`` (with --large): the packaged configuration
+  with 4096 envs, rollouts of 16 steps, 3 epochs over minibatches of 16384, where
+  throughput alone is the aim (it reaches Segway-v0's bar later than the packaged one);
 * ``rsl-rl`` (with --rsl-rl; needs ``pip install rsl-rl-lib``): rsl-rl's PPO, the
   one Isaac Lab trains with, over a torch view of the same batch (``torch.from_numpy``,
   no copy), with the parallel configuration's envs, rollout length, epochs,
@@ -52,6 +55,9 @@ from bench_vector import spin  # noqa: E402
 from segway_gym.rl import hyperparams as hp_module  # noqa: E402
 from segway_gym.rl.builders import make_vec_env  # noqa: E402
 from segway_gym.rl.config import new_config, task_kwargs  # noqa: E402
+
+# What the trainer reaches where throughput alone is the aim: 4096 envs, rollouts of 16 steps, minibatches of 16384.
+LARGE = ("n_envs:4096", "n_steps:16", "batch_size:16384", "n_epochs:3")
 
 
 def shipped_config(env_id: str) -> dict:
@@ -211,6 +217,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (train.py's --threads)")
     parser.add_argument("--busy", action="store_true", help="keep one core spinning beside the run")
     parser.add_argument("--rsl-rl", action="store_true", help="also rsl-rl's PPO (pip install rsl-rl-lib)")
+    parser.add_argument("--large", action="store_true", help="also the parallel configuration at 4096 envs")
     parser.add_argument("--time-to-bar", type=float, metavar="SECONDS",
                         help="rsl-rl's time to the task's bar instead (module docstring)")
     args = parser.parse_args()
@@ -236,6 +243,9 @@ def main() -> None:
             parallel = new_config("ppo", env_id, [], 0, "batched", "cpu", args.threads, None, [])
             configs = {"shipped": (shipped_config(env_id), PPO), "parallel": (parallel, BatchPPO),
                        "parallel, SB3's loop": (parallel, PPO)}
+            if args.large:
+                large = new_config("ppo", env_id, [], 0, "batched", "cpu", args.threads, None, list(LARGE))
+                configs.update({"4096 envs": (large, BatchPPO), "4096 envs, SB3's loop": (large, PPO)})
             if args.rsl_rl:
                 configs["rsl-rl"] = (parallel, None)
             built, rates = {}, {name: [] for name in configs}

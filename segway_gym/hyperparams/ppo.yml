@@ -156,15 +156,18 @@ train.py:
   # trainer's search (seed 0) followed the path best with 95x the cross-track weight and 2.2x the
   # heading weight, and rode best with 1.9x the yaw-rate weight and 0.64x the speed weight. The
   # two-wheeled bars are on 100 episodes: so are the evaluations, every 500k steps (about 10 s of
-  # training).
+  # training). Each evaluation leaves a checkpoint to resume from, so the periodic ones (which at
+  # 50k steps came every rollout: 242 files, 56 MB in a 12M-step run) are kept for every 2M steps.
   SegwayTurn-v0:
     train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, yaw_rate_weight: 1.9, speed_weight: 0.64}
     eval_freq: 500000
     eval_episodes: 100
+    checkpoint_freq: 2000000
   SegwayPath-v0: &path_training
     train_env_kwargs: {alive_bonus: 3.0, max_cost: 3.0, cross_track_weight: 95.0, heading_weight: 1.1}
     eval_freq: 500000
     eval_episodes: 100
+    checkpoint_freq: 2000000
   SegwayPathRobust-v0: *path_training
 
 # tune.py's search space (RL Zoo reads only env ids, so it ignores this section). Each key is a

@@ -41,6 +41,7 @@ SegwayRobust-v0:
 train.py:
   SegwayRobust-v0:
     eval_freq: 500000
+    checkpoint_freq: 1000000  # each evaluation leaves one to resume from; these are the history
     observation_filter: kalman
     # The history agent's: robust/ppo.yml's wide starts, on the sensor of the suite's "robust, sensor
     # 30x" cell, the best model chosen on the heaviest noise cells.

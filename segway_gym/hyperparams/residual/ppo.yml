@@ -37,6 +37,7 @@ SegwayRobust-v0:
 train.py:
   SegwayRobust-v0:
     eval_freq: 500000
+    checkpoint_freq: 1000000  # each evaluation leaves one to resume from; these are the history
     observation_filter: kalman
     # Half the action range: room to correct lqg anywhere, not to replace it outright (0.25 was no better).
     lqg_residual: 0.5
