@@ -17,10 +17,11 @@ $(STAMP): pyproject.toml
 
 RUN ?= runs/demo
 
-# The main job: train PPO with the tuned config, evaluate it against LQR and the baselines.
+# The main job: train PPO with the packaged config, evaluate it against LQR and the baselines.
+# Half the packaged 600k steps: the bar comes by 100-160k, and the demo stays under a minute.
 demo: $(STAMP)
 	rm -rf $(RUN)  # the demo folder is replaced on each run
-	$(PY) train.py --algo ppo --out $(RUN)
+	$(PY) train.py --algo ppo --out $(RUN) --timesteps 300000
 	SDL_VIDEODRIVER=dummy $(PY) evaluate.py $(RUN)/best_model.zip lqr pid zero --episodes 100 --out $(RUN)/eval
 	@echo "Done. Run folder: $(RUN)/   Tables and plots: $(RUN)/eval/ (results.md, trajectories.png, returns.png, region_of_attraction.png)"
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from segway_gym.export import ExportedPolicy, write
 from segway_gym.rl.actor import from_sb3
 
+
 def export_model(model_path: str | Path, out: str | Path, algo: str | None = None,
                  trust_pickle: bool = False, c_name: str | None = None) -> tuple[ExportedPolicy, list[Path]]:
     """Export a train.py or RL Zoo model (with the statistics and task of its run) to ``out``; the model is read
