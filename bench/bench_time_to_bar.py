@@ -2,13 +2,14 @@
 
     python bench/bench_time_to_bar.py --env Segway-v0 [--seeds 3 4 5] [--out bench_results/time-to-bar]
                                       [--hyperparams FILE] [--set KEY:VALUE ...] [--full] [--busy]
+                                      [--algo sac] [--limit SECONDS]
 
-Each seed is one ``python -m segway_gym train --algo ppo --env ID --seed S`` in a
+Each seed is one ``python -m segway_gym train --algo ALGO --env ID --seed S`` in a
 fresh process, timed from just before it starts: the imports, numba's compile or
 cache load and the set-up count, as a user waits for them. The bench watches the
 run's ``evaluations.csv`` and stamps each row as it appears; the first row that
-meets the bar ends the run (``--full`` lets it finish, then scores its best model
-with ``segway-gym evaluate BEST lqr --episodes 100 --seed 0`` as the README's
+meets the bar ends the run (``--full`` lets it finish, or stop at ``--limit``, then
+scores its best model with ``segway-gym evaluate BEST lqr --episodes 100 --seed 0`` as the README's
 tables do). The bars, each on the periodic evaluation the packaged configuration
 runs (its ``eval_episodes``, on the run's own evaluation seed):
 
@@ -59,11 +60,12 @@ def read_rows(path: Path) -> list[dict]:
     return [row for row in rows if None not in row.values()]  # a row still being written is left for later
 
 
-def time_to_bar(env_id: str, seed: int, out: Path, extra: list[str], full: bool, poll: float = 0.05) -> dict:
+def time_to_bar(env_id: str, seed: int, out: Path, extra: list[str], full: bool, poll: float = 0.05,
+                algo: str = "ppo", limit: float | None = None) -> dict:
     """One run: (steps, seconds from the command's start) at the first evaluation that meets the bar, and what
     the run did in all."""
     shutil.rmtree(out, ignore_errors=True)
-    command = [sys.executable, "-m", "segway_gym", "train", "--algo", "ppo", "--env", env_id, "--seed", str(seed),
+    command = [sys.executable, "-m", "segway_gym", "train", "--algo", algo, "--env", env_id, "--seed", str(seed),
                "--out", str(out), "--no-progress", *extra]
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -76,7 +78,7 @@ def time_to_bar(env_id: str, seed: int, out: Path, extra: list[str], full: bool,
             if hit is None and meets_bar(env_id, row):
                 hit = {"steps": int(float(row["timesteps"])), "seconds": now, "row": row}
         seen = len(rows)
-        if finished or (hit is not None and not full):
+        if finished or (hit is not None and not full) or (limit is not None and now > limit):
             break
         time.sleep(poll)
     if not finished:
@@ -111,8 +113,10 @@ def best_model_cell(env_id: str, policies: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Segway-v0")
+    parser.add_argument("--algo", default="ppo", help="train.py's --algo (default ppo)")
+    parser.add_argument("--limit", type=float, metavar="SECONDS", help="stop each run after this wall time")
     parser.add_argument("--seeds", nargs="+", type=int, default=[3, 4, 5])
-    parser.add_argument("--hyperparams", type=Path, help="hyperparameter file (default: the packaged ppo.yml)")
+    parser.add_argument("--hyperparams", type=Path, help="hyperparameter file (default: the algorithm's packaged one)")
     parser.add_argument("--set", nargs="*", default=[], help="hyperparameter overrides, as train.py's --set")
     parser.add_argument("--full", action="store_true", help="let each run finish and score its best model")
     parser.add_argument("--busy", action="store_true", help="keep one core spinning beside the runs")
@@ -124,14 +128,16 @@ def main() -> None:
         multiprocessing.Process(target=spin, args=(max(0, multiprocessing.cpu_count() - 1),), daemon=True).start()
     out = args.out / args.env
     out.mkdir(parents=True, exist_ok=True)
-    lines = [f"`python bench/bench_time_to_bar.py --env {args.env} --seeds {' '.join(map(str, args.seeds))}"
+    lines = [f"`python bench/bench_time_to_bar.py --algo {args.algo} --env {args.env} "
+             f"--seeds {' '.join(map(str, args.seeds))}"
              f"{' ' + ' '.join(extra) if extra else ''}{' --full' if args.full else ''}"
              f"{' --busy' if args.busy else ''}`", "",
              "| seed | steps to bar | s to bar (from the command's start) | steps, s in all |"
              + (" best model on 100 episodes (seed 0) |" if args.full else ""),
              "|---|---|---|---|" + ("---|" if args.full else "")]
     for seed in args.seeds:
-        result = time_to_bar(args.env, seed, out / f"seed{seed}", extra, args.full)
+        result = time_to_bar(args.env, seed, out / f"seed{seed}", extra, args.full, algo=args.algo,
+                             limit=args.limit)
         hit = result["hit"]
         cells = [str(seed), f"{hit['steps']:,}" if hit else "not met", f"{hit['seconds']:.1f}" if hit else "-",
                  f"{result['steps']:,}, {result['seconds']:.1f}"]

@@ -383,7 +383,8 @@ def test_the_filtered_config_is_the_asymmetric_config_behind_the_filter_on_the_t
     faster = parse_python_dict(changed["policy_kwargs"], "policy_kwargs")
     assert faster.pop("optimizer_kwargs") == {"eps": 1e-5, "fused": True}  # SB3's Adam, in one kernel
     assert faster == parse_python_dict(was["policy_kwargs"], "policy_kwargs")
-    assert parallel[SCRIPT_SECTION]["SegwayRobust-v0"] == {**own, "eval_freq": 500000}
+    # Evaluations every 500k steps (each leaves a checkpoint to resume from), the periodic ones every 1M.
+    assert parallel[SCRIPT_SECTION]["SegwayRobust-v0"] == {**own, "eval_freq": 500000, "checkpoint_freq": 1000000}
 
 
 def test_the_residual_config_is_the_filtered_config_with_the_residual_on_the_robust_default():
