@@ -442,6 +442,25 @@ def test_a_damaged_run_folder_is_a_one_line_refusal_on_resume(finished_run, tmp_
     assert evaluations.read_bytes() == before  # nothing glued on, nothing rewritten
 
 
+@pytest.mark.parametrize("how", ["replay", "resume"])
+def test_a_config_that_names_a_module_imports_nothing(finished_run, tmp_path, how):
+    """Gymnasium imports the module before a ':' in an env id: from a run's config.yml (a replay with
+    --hyperparams, or --resume with the SB3 subprocess envs) such an id is refused in one line, unimported."""
+    run = copy_of(finished_run, tmp_path)
+    (tmp_path / "evil.py").write_text('print("EVIL MODULE RAN")\n')
+    config = yaml.safe_load((run / "config.yml").read_text())
+    config["env_id"] = "evil:Segway-v0"
+    if how == "resume":
+        config["vec_env"] = "subproc"
+    (run / "config.yml").write_text(yaml.safe_dump(config))
+    args = (["--hyperparams", str(run / "config.yml"), "--vec-env", "dummy", "--out", str(tmp_path / "replay"),
+             "--timesteps", "512"] if how == "replay" else ["--resume", str(run), "--timesteps", "4096"])
+    result = run_script("train.py", *args, env={**QUIET_ENV, "PYTHONPATH": str(tmp_path)}, cwd=tmp_path)
+    assert result.returncode == 2 and "EVIL MODULE RAN" not in result.stdout + result.stderr, result.stdout
+    assert "env_id 'evil:Segway-v0' is not a registered env id" in result.stderr
+    assert len(one_line(result)) == 1 and "Traceback" not in result.stderr
+
+
 def test_an_unknown_device_is_refused_before_the_run_folder_is_made(tmp_path):
     out = tmp_path / "run"
     result = script("train.py", *PPO_FAST, "--timesteps", "1024", "--device", "tpu9", "--out", str(out))

@@ -228,6 +228,13 @@ def check_config(config: Any, path: Path) -> dict:
             raise ConfigError(f"{path}: a run's config needs {key!r} ({kind.__name__}), got {config.get(key)!r}")
     if config["algo"] not in ALGORITHMS:
         raise ConfigError(f"{path}: unknown algorithm {config['algo']!r}")
+    import gymnasium as gym
+
+    # Gymnasium imports the module an id names before its ':' ("evil:Segway-v0"): an id from a file must be
+    # registered already, so that nothing a config says is imported.
+    if config["env_id"] not in gym.registry:
+        raise ConfigError(f"{path}: env_id {config['env_id']!r} is not a registered env id (a run's config names "
+                          f"one as train.py wrote it; an id with a module before ':' would import that module)")
     if not isinstance(config.get("env_kwargs") or {}, dict):
         raise ConfigError(f"{path}: env_kwargs must be a mapping, got {config['env_kwargs']!r}")
     config = {"env_kwargs": {}, **config}
