@@ -81,6 +81,8 @@ def test_the_wheel_holds_every_file_of_the_package(wheel):
                     "segway_gym/pretrained/Segway-v0/", "segway_gym/control/data/recovery_limit.npz",
                     "segway_gym/py.typed"):
         assert any(name.startswith(pattern) for name in inside), pattern
+    # The license text itself, not only its SPDX name in the metadata.
+    assert any(name.endswith(".dist-info/licenses/LICENSE") for name in inside), "the wheel lacks LICENSE"
 
 
 def test_with_the_core_dependencies_the_envs_and_a_shipped_agent_work_without_torch(venv, tmp_path):
