@@ -43,7 +43,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--env", default="Segway-v0", choices=segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS)
+    parser.add_argument("--env", default="Segway-v0", choices=segway_gym.ALL_ENV_IDS)
     parser.add_argument("--backend", choices=("python", "numba"), help="a two-wheeled env's backend argument")
     parser.add_argument("--busy", action="store_true", help="keep one core busy with a spinning process meanwhile")
     args = parser.parse_args()

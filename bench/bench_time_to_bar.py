@@ -100,12 +100,9 @@ def time_to_bar(env_id: str, seed: int, out: Path, extra: list[str], full: bool,
 def best_model_cell(env_id: str, policies: dict) -> str:
     """The best model's success and its ratios to LQR's (the family's: return, cost, and on the floor the task's
     own error and distance) on evaluate.py's 100 episodes."""
-    from segway_gym.control import two_wheel_evaluation
-    from segway_gym.envs.registration import is_two_wheel
+    from segway_gym.control.families import control_of
 
-    best, lqr = policies["best_model"], policies["lqr"]
-    if is_two_wheel(env_id):
-        best = two_wheel_evaluation.add_lqr_ratios(best, lqr)
+    best = control_of(env_id).add_lqr_ratios(policies["best_model"], policies["lqr"])
     shown = {key: value for key, value in best.items() if key.endswith("ratio_to_lqr") or key == "success_rate"}
     return ", ".join(f"{key.replace('_ratio_to_lqr', ' / LQR')} {value:.3g}" for key, value in shown.items())
 

@@ -161,25 +161,15 @@ def rsl_rl_time_to_bar(env_id: str, config: dict, limit: float) -> list[str]:
     from bench_time_to_bar import meets_bar
     from tensordict import TensorDict
 
-    from segway_gym.control import evaluation, two_wheel_evaluation
-    from segway_gym.control.baselines import baseline
-    from segway_gym.control.two_wheel_control import two_wheel_baseline
-    from segway_gym.envs.registration import is_two_wheel
+    from segway_gym.control.families import control_of
     from segway_gym.rl.callback import EVAL_SEED_OFFSET
 
     start = time.perf_counter()
     hp, env_kwargs = config["hyperparams"], task_kwargs(config)
     episodes, seed = hp["eval_episodes"], EVAL_SEED_OFFSET + config["seed"]
-    if is_two_wheel(env_id):
-        def measure(policy):
-            return two_wheel_evaluation.summarize(two_wheel_evaluation.rollout(policy, env_kwargs, episodes, seed))
-        lqr, ratios = measure(two_wheel_baseline("lqr", env_kwargs)), two_wheel_evaluation.add_lqr_ratios
-    else:
-        starts = evaluation.start_states(env_kwargs, episodes, seed)
-
-        def measure(policy):
-            return evaluation.summarize(evaluation.rollout(policy, env_kwargs, starts))
-        lqr, ratios = measure(baseline("lqr", env_kwargs)), evaluation.add_lqr_ratios
+    family = control_of(env_id)
+    measure = family.evaluator(env_kwargs, episodes, seed)
+    lqr, ratios = measure(family.baseline("lqr", env_kwargs)), family.add_lqr_ratios
     trainer = RslRlTrainer(config)
     lines, done = [], 0
     while time.perf_counter() - start < limit:

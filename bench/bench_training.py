@@ -69,15 +69,15 @@ def meets_roa_goal(row: dict) -> bool:
 
 def meets_robust_goal(row: dict) -> bool:
     """Issue 10's robustness goal for a run with ``eval_conditions``: >= 95% success on the task's own starts,
-    and ahead of the classical baselines (segway_gym.control.suite.ahead) on every measured condition."""
+    and ahead of the classical baselines (segway_gym.control.planar.suite.ahead) on every measured condition."""
     return float(row["success_rate"]) >= 0.95 and float(row["conditions_ahead"]) == 1.0
 
 
 def suite_figures(results: dict, policy: str = "best_model") -> dict:
     """From evaluate.py's robust.json: the policy's success on the robust default and, for every condition where
     a classical baseline falls below 100%, (policy's success, {baseline: success}), and whether the policy is
-    ahead (segway_gym.control.suite.ahead) on all of those."""
-    from segway_gym.control.suite import ConditionCheck, ahead
+    ahead (segway_gym.control.planar.suite.ahead) on all of those."""
+    from segway_gym.control.planar.suite import ConditionCheck, ahead
 
     cells = results["results"]
     hard = {label: (row[policy]["success_rate"], {name: row[name]["success_rate"] for name in ConditionCheck.CLASSICAL})
@@ -218,8 +218,8 @@ def main() -> None:
     lqr_share = None
     if with_roa:
         # LQR's share of the limit on the same measurement as the runs' (the map's sub-grid).
-        from segway_gym.control.baselines import baseline
-        from segway_gym.control.reachability import RegionOfAttraction
+        from segway_gym.control.planar.baselines import baseline
+        from segway_gym.control.planar.reachability import RegionOfAttraction
         from segway_gym.envs.registration import env_kwargs
 
         task, lqr = env_kwargs(args.env), baseline("lqr", env_kwargs(args.env))

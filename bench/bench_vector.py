@@ -59,7 +59,7 @@ def bare_kernel(backend: str, n: int, rng: np.random.Generator):
         return lambda: physics.integrate(rows, torque, 0.01, 1, params, np.sin, np.cos)
     import numba
 
-    from segway_gym.envs import kernels
+    from segway_gym.envs.planar import kernels
 
     step, sin, cos = kernels.integrate, kernels.sin, kernels.cos  # the env kernel's own physics, inlined
 

@@ -16,7 +16,7 @@ import argparse
 import re
 from pathlib import Path
 
-from segway_gym.control import suite
+from segway_gym.control.planar import suite
 from segway_gym.envs import registration
 from segway_gym.rl import models
 

@@ -14,9 +14,9 @@ import argparse
 import numpy as np
 import scipy.linalg
 
-from segway_gym.control import evaluation
-from segway_gym.control.controllers import LinearStateFeedback, lqr_design
-from segway_gym.envs.task import SegwayTask
+from segway_gym.control.planar import evaluation
+from segway_gym.control.planar.controllers import LinearStateFeedback, lqr_design
+from segway_gym.envs.planar.task import SegwayTask
 
 
 def discounted_gain(design, gamma: float) -> np.ndarray:

@@ -3,7 +3,7 @@
     python bench/lqg_tuning.py [--episodes 40] [--seed 100]
     python bench/lqg_tuning.py --grid 0.3,0.03 1,0.03          # some pairs only
 
-The Kalman filter of ``segway_gym.control.estimation`` models the sensor, the motor and the pushes that a
+The Kalman filter of ``segway_gym.control.planar.estimation`` models the sensor, the motor and the pushes that a
 task declares; its two knobs are what no task declares: ``model_noise`` (the std of an unmodelled torque
 per step, in action units: how far the machine may be from the nominal one) and ``bias_drift`` (how fast
 the filter lets the tilt bias move, rad per √s). Each pair is designed per condition, as ``lqg`` is, and
@@ -16,9 +16,10 @@ from __future__ import annotations
 import argparse
 import itertools
 
-from segway_gym.control import evaluation, suite
-from segway_gym.control.estimation import lqg
-from segway_gym.envs.task import SegwayTask
+from segway_gym.control.common import designed_for
+from segway_gym.control.planar import evaluation, suite
+from segway_gym.control.planar.estimation import lqg
+from segway_gym.envs.planar.task import SegwayTask
 
 CELLS = ("robust_default", "robust_sensor_10", "robust_sensor_30", "robust_sensor_50", "robust_machines_3_ranges",
          "sensor_noise_50_robust", "imu_noise_50_robust", "push_500_n")
@@ -44,7 +45,7 @@ def main() -> None:
         cells = []
         for condition in conditions:
             kwargs = condition.env_kwargs_on({})
-            policy = lqg(SegwayTask.from_kwargs(**suite.designed_for(kwargs)), model_noise, bias_drift)
+            policy = lqg(SegwayTask.from_kwargs(**designed_for(kwargs)), model_noise, bias_drift)
             metrics = evaluation.summarize(evaluation.rollout(policy, kwargs, starts, seed=args.seed))
             cells.append(f"{metrics['success_rate']:.0%}, {metrics['mean_cost']:.3f}")
         print(f"| {model_noise:g} | {bias_drift:g} | " + " | ".join(cells) + " |", flush=True)

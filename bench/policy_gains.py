@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from segway_gym.envs.task import STATE_NAMES
+from segway_gym.envs.planar.task import STATE_NAMES
 from segway_gym.policies import resolve  # evaluate.py's own reading of POLICY arguments
 
 

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from segway_gym import ROBUST_DEFAULTS, SegwayVectorEnv
-from segway_gym.envs import vector
+from segway_gym.envs.planar import vector
 
 PARTS = {"_observe": "compiled step (with the sensor's noise draws)",
          "_draw_normals": "Gaussian draws (torque and sensor)", "_begin_episodes": "autoreset draws"}

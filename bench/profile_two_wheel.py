@@ -21,9 +21,9 @@ from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 from profile_step import timer  # a sibling script: python bench/profile_two_wheel.py puts bench/ on the path
 
 from segway_gym import TwoWheelVectorEnv
-from segway_gym.envs import two_wheel_vector
 from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS, TWO_WHEEL_ENV_IDS
-from segway_gym.envs.two_wheel_task import TwoWheelTask
+from segway_gym.envs.two_wheel import vector as two_wheel_vector
+from segway_gym.envs.two_wheel.task import TwoWheelTask
 
 
 def profile(env_id: str, num_envs: int, steps: int, rounds: int, backend: str) -> None:
@@ -32,7 +32,7 @@ def profile(env_id: str, num_envs: int, steps: int, rounds: int, backend: str) -
     env.reset(seed=0)
     patched = [(two_wheel_vector, "validate_batch"), (TwoWheelTask, "sample_episodes")]
     if env.backend == "numba":
-        from segway_gym.envs import two_wheel_kernels
+        from segway_gym.envs.two_wheel import kernels as two_wheel_kernels
 
         patched += [(two_wheel_kernels, "mechanics"), (two_wheel_kernels, "observe")]
     originals = [(owner, name, getattr(owner, name)) for owner, name in patched]

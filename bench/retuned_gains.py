@@ -19,9 +19,9 @@ import itertools
 
 import numpy as np
 
-from segway_gym.control import evaluation, suite
-from segway_gym.control.baselines import baseline
-from segway_gym.control.controllers import LinearStateFeedback
+from segway_gym.control.planar import evaluation, suite
+from segway_gym.control.planar.baselines import baseline
+from segway_gym.control.planar.controllers import LinearStateFeedback
 from segway_gym.envs.registration import ROBUST_DEFAULTS
 
 FACTORS = ((1.0, 2.0, 3.0), (0.6, 0.8, 1.0), (0.4, 0.7, 1.0), (0.6, 0.8, 1.0))

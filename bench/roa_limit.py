@@ -1,12 +1,12 @@
 """Compute the region of attraction's physical limit over evaluate.py's map, and ship it with the package.
 
-    python bench/roa_limit.py                      # the default map: writes segway_gym/control/data/recovery_limit.npz
+    python bench/roa_limit.py     # the default map: writes segway_gym/control/planar/data/recovery_limit.npz
     python bench/roa_limit.py --grid 21 --out /tmp/limit.npz
 
 For each start (phi0, phi_dot0) of the grid, with x0 = x_dot0 = 0, a trajectory
 optimisation looks for a torque history that keeps the tilt and track limits and
 comes to rest upright, and the env checks every plan it finds by running it (see
-segway_gym/control/reachability.py). Prints the fractions of the grid covered by
+segway_gym/control/planar/reachability.py). Prints the fractions of the grid covered by
 the limit, the linear estimate and LQR, and what the checks found.
 """
 
@@ -18,9 +18,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from segway_gym.control import reachability
-from segway_gym.control.evaluation import ROA_GRID, ROA_MAX_RATE, roa_axes
-from segway_gym.envs.task import SegwayTask
+from segway_gym.control.planar import reachability
+from segway_gym.control.planar.evaluation import ROA_GRID, ROA_MAX_RATE, roa_axes
+from segway_gym.envs.planar.task import SegwayTask
 
 
 def main() -> None:

@@ -14,7 +14,7 @@ import os
 import numpy as np
 
 from segway_gym import SegwayVectorEnv
-from segway_gym.control import controllers
+from segway_gym.control.planar import controllers
 
 
 def rss_mib() -> float:

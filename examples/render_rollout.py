@@ -13,7 +13,7 @@ import imageio.v3 as iio
 import numpy as np
 
 import segway_gym  # noqa: F401
-from segway_gym.control.controllers import lqr
+from segway_gym.control.planar.controllers import lqr
 
 
 def main() -> None:

@@ -25,8 +25,14 @@ The physics, its symbols and every force added to the model are explained in
 """
 
 from segway_gym import pretrained
-from segway_gym.envs.commands import CommandModel
+from segway_gym.envs.core.commands import CommandModel
+from segway_gym.envs.core.contract import MAX_EPISODE_STEPS
+from segway_gym.envs.planar.env import SegwayEnv
+from segway_gym.envs.planar.reward import RewardWeights
+from segway_gym.envs.planar.task import SegwayTask
+from segway_gym.envs.planar.vector import SegwayVectorEnv
 from segway_gym.envs.registration import (
+    ALL_ENV_IDS,
     ENV_IDS,
     GOTO_DEFAULTS,
     ROBUST_DEFAULTS,
@@ -34,13 +40,9 @@ from segway_gym.envs.registration import (
     VELOCITY_DEFAULTS,
     register_envs,
 )
-from segway_gym.envs.reward import RewardWeights
-from segway_gym.envs.segway import SegwayEnv
-from segway_gym.envs.task import MAX_EPISODE_STEPS, SegwayTask
-from segway_gym.envs.two_wheel import TwoWheelEnv
-from segway_gym.envs.two_wheel_task import TwoWheelTask
-from segway_gym.envs.two_wheel_vector import TwoWheelVectorEnv
-from segway_gym.envs.vector import SegwayVectorEnv
+from segway_gym.envs.two_wheel.env import TwoWheelEnv
+from segway_gym.envs.two_wheel.task import TwoWheelTask
+from segway_gym.envs.two_wheel.vector import TwoWheelVectorEnv
 from segway_gym.envs.wrappers import ShapedReward, ShorterEpisodes
 from segway_gym.export import ExportedPolicy
 from segway_gym.sim.disturbances import ActuatorModel, MachineRandomization, PushModel, SensorModel
@@ -50,7 +52,8 @@ from segway_gym.version import __version__
 
 __all__ = ["SegwayEnv", "SegwayVectorEnv", "SegwayParams", "SegwayTask", "RewardWeights", "ShapedReward",
            "ShorterEpisodes", "ExportedPolicy", "MachineRandomization", "SensorModel", "ActuatorModel", "PushModel",
-           "CommandModel", "ENV_IDS", "ROBUST_DEFAULTS", "VELOCITY_DEFAULTS", "GOTO_DEFAULTS", "MAX_EPISODE_STEPS",
+           "CommandModel", "ALL_ENV_IDS", "ENV_IDS", "ROBUST_DEFAULTS", "VELOCITY_DEFAULTS", "GOTO_DEFAULTS",
+           "MAX_EPISODE_STEPS",
            "TwoWheelParams", "TwoWheelEnv", "TwoWheelVectorEnv", "TwoWheelTask", "TWO_WHEEL_ENV_IDS", "pretrained",
            "__version__"]
 

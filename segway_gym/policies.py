@@ -2,7 +2,7 @@
 
 A POLICY argument of ``segway-gym evaluate`` (and of the benchmark scripts) is
 
-* a classical baseline of :mod:`segway_gym.control.baselines` (``lqr``,
+* a classical baseline of :mod:`segway_gym.control.planar.baselines` (``lqr``,
   ``lqr_delay``, ``lqg``, ``pid``, ``zero``, ``random``), designed for the task;
 * an exported policy file, ``.npz`` or ``.onnx`` (:mod:`segway_gym.export`);
 * a shipped agent, ``pretrained:ALGO`` or ``pretrained:ENV_ID/ALGO``
@@ -26,9 +26,9 @@ import os
 from pathlib import Path
 from typing import NamedTuple
 
-from segway_gym.control import baselines
+from segway_gym.control.planar import baselines
 from segway_gym.envs import registration
-from segway_gym.envs.task import SegwayTask
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.errors import PolicyError
 from segway_gym.export import LOADABLE, ExportedPolicy, load_policy, with_memory
 from segway_gym.pretrained import PREFIX
@@ -82,11 +82,11 @@ def load_exported(spec: str, env_id: str | None = None):
 
 def filtered(policy: ExportedPolicy):
     """An exported policy behind a Kalman filter as the evaluations run it: its network behind a filter designed
-    anew for each task it meets (:class:`~segway_gym.control.estimation.FilteredPolicy`), as for the model it came
-    from and as ``lqg``; the filter it carries is the one of the task it was exported for, which its ``.onnx``
+    anew for each task it meets (:class:`~segway_gym.control.planar.estimation.FilteredPolicy`), as for the model it
+    came from and as ``lqg``; the filter it carries is the one of the task it was exported for, which its ``.onnx``
     and ``.c`` forms run on a machine."""
-    from segway_gym.control.estimation import FilteredPolicy
-    from segway_gym.control.evaluation import designed_for
+    from segway_gym.control.common import designed_for
+    from segway_gym.control.planar.estimation import FilteredPolicy
 
     meta = policy.metadata
     task = registration.env_kwargs(meta.get("env_id") or registration.DEFAULT_ENV_ID, meta.get("env_kwargs") or {})

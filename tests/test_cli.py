@@ -64,7 +64,7 @@ def test_envs_lists_every_registered_id():
     result = segway_gym("envs")
     assert result.returncode == 0, result.stderr
     ids = [line.split(":")[0] for line in result.stdout.splitlines()]
-    assert ids == list(package.ENV_IDS + package.TWO_WHEEL_ENV_IDS)
+    assert ids == list(package.ALL_ENV_IDS)
 
 
 def test_hyperparams_gives_the_packaged_files_by_path():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from segway_gym.control import controllers, evaluation
-from segway_gym.envs.task import SegwayTask
+from segway_gym.control.planar import controllers, evaluation
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.sim import physics
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from segway_gym.envs import SegwayEnv, SegwayVectorEnv
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.envs.registration import ROBUST_DEFAULTS
-from segway_gym.envs.task import SegwayTask
 from segway_gym.rl.curriculum import SensorCurriculum
 
 LOUDER = {"obs_noise": [0.0, 0.03, 0.2, 0.2], "tilt_bias": 0.1}

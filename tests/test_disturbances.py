@@ -8,8 +8,8 @@ import pytest
 from conftest import step_backends_alike
 
 from segway_gym import ROBUST_DEFAULTS, SegwayEnv, SegwayParams, SegwayVectorEnv
-from segway_gym.control.controllers import lqr
-from segway_gym.envs import task as task_module
+from segway_gym.control.planar.controllers import lqr
+from segway_gym.envs.planar import task as task_module
 from segway_gym.sim import physics
 
 EVERYTHING = {**ROBUST_DEFAULTS, "push_rate": 3.0, "obs_noise": [0.01, 0.003, 0.02, 0.02], "observe_actions": 2}

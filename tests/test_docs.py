@@ -54,7 +54,7 @@ def test_every_link_of_the_readme_into_the_repository_exists():
 def test_each_registered_id_gets_a_page_of_its_own_manual(generator):
     import segway_gym
 
-    for env_id in segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS:
+    for env_id in segway_gym.ALL_ENV_IDS:
         page = generator.env_page(env_id)
         assert page.startswith(f"# {env_id}\n")
         for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",

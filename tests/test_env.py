@@ -7,28 +7,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.error import DependencyNotInstalled
-from gymnasium.utils.env_checker import check_env as gym_check_env
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import segway_gym
 from segway_gym import SegwayEnv, SegwayParams
 from segway_gym.sim import physics
 from tests.strategies import params as params_strategy
-
-
-@pytest.mark.filterwarnings("error")
-@pytest.mark.parametrize("env_id", segway_gym.ENV_IDS)
-def test_gymnasium_env_checker_passes_without_a_warning(env_id):
-    gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
-    gym_check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
-
-
-@pytest.mark.filterwarnings("error")
-@pytest.mark.parametrize("env_id", segway_gym.ENV_IDS)
-def test_sb3_env_checker_passes_without_a_warning(env_id):
-    sb3_check_env(gym.make(env_id).unwrapped, warn=True)
 
 
 def test_registration_has_a_time_limit_of_1000_steps():
@@ -318,40 +303,6 @@ def test_a_diverging_simulation_ends_the_episode_alike_in_both_envs():
 def states_of(env):
     """Everything an env's next steps depend on, comparable across copies."""
     return env.reset(seed=None)[0] if env.unwrapped._state is None else env.unwrapped.state
-
-
-@pytest.mark.parametrize("kwargs", [{}, {"render_mode": "rgb_array"}, dict(segway_gym.ROBUST_DEFAULTS)])
-def test_the_env_pickles_and_deep_copies_in_every_state(kwargs):
-    import copy
-    import pickle
-
-    env = gym.make("Segway-v0", **kwargs)
-    stages = []
-    stages.append(("made", copy.deepcopy(env)))
-    env.reset(seed=4)
-    stages.append(("reset", pickle.loads(pickle.dumps(env))))
-    for _ in range(3):
-        env.step(np.array([0.2], dtype=np.float32))
-    if env.render_mode:
-        env.render()  # a pygame surface now exists
-    for name, clone in (("stepped", pickle.loads(pickle.dumps(env))), ("deep copy", copy.deepcopy(env))):
-        # A copy continues exactly as the original: state, generator, buffers and all.
-        actions = np.random.default_rng(0).uniform(-1, 1, (30, 1)).astype(np.float32)
-        for action in actions:
-            a, b = env.step(action), clone.step(action)
-            np.testing.assert_array_equal(a[0], b[0], err_msg=name)
-            assert a[1:4] == b[1:4]
-        if env.render_mode:
-            np.testing.assert_array_equal(env.render(), clone.render())
-        env.reset(seed=4)
-        for _ in range(3):
-            env.step(np.array([0.2], dtype=np.float32))
-        if env.render_mode:
-            env.render()
-    for name, clone in stages:
-        clone.reset(seed=1)
-        assert clone.step(np.zeros(1, dtype=np.float32))[0].shape == env.observation_space.shape, name
-    env.close()
 
 
 # What a new user broke: reset options that were converted or ignored, actions of odd dtypes ---------------------

@@ -4,17 +4,18 @@ own model, and in front of LQR it sees through the noise and the bias that LQR c
 import numpy as np
 import pytest
 
-from segway_gym.control import baselines, controllers, evaluation, suite
-from segway_gym.control.estimation import LQG, SteadyStateKalman, kalman_design, lqg, push_mean_square
+from segway_gym.control.common import designed_for
+from segway_gym.control.planar import baselines, controllers, evaluation, suite
+from segway_gym.control.planar.estimation import LQG, SteadyStateKalman, kalman_design, lqg, push_mean_square
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.envs.registration import ROBUST_DEFAULTS
-from segway_gym.envs.task import SegwayTask
 
 NOISY = SegwayTask.from_kwargs(obs_noise=[0.0, 0.03, 0.2, 0.2], tilt_bias=0.1, position_resolution=0.015,
                                motor_time_constant=0.05, torque_noise=4.0)
 
 
 def robust_design_tasks():
-    return [SegwayTask(), NOISY, SegwayTask.from_kwargs(**suite.designed_for(ROBUST_DEFAULTS))]
+    return [SegwayTask(), NOISY, SegwayTask.from_kwargs(**designed_for(ROBUST_DEFAULTS))]
 
 
 @pytest.mark.parametrize("task", robust_design_tasks(), ids=["nominal", "noisy", "robust"])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import run_script
 
-from segway_gym.control import baselines, evaluation
+from segway_gym.control.planar import baselines, evaluation
 
 
 def test_end_to_end_writes_every_file_with_the_schema(tmp_path):
@@ -94,7 +94,7 @@ def test_settling_time_and_metrics_on_a_known_trajectory():
 
 
 def test_cost_terms_add_up_to_the_mean_cost():
-    from segway_gym.envs.reward import COST_TERMS
+    from segway_gym.envs.planar.reward import COST_TERMS
 
     starts = evaluation.start_states({}, 8, seed=3)
     metrics = evaluation.summarize(evaluation.rollout(baselines.baseline("lqr", {}), {}, starts, max_steps=200))
@@ -125,9 +125,10 @@ def test_robust_suite_end_to_end(tmp_path):
 
 
 def test_suite_baselines_are_designed_for_the_nominal_machine():
-    from segway_gym.control import suite
+    from segway_gym.control.common import Condition
+    from segway_gym.control.planar import suite
 
-    heavy = suite.Condition("body mass", 300.0, "kg", {"params": {"body_mass": 300.0}})
+    heavy = Condition("body mass", 300.0, "kg", {"params": {"body_mass": 300.0}})
     result = suite.run_suite({"lqr": "lqr"}, episodes=3, conditions=[heavy])
     nominal_gain_cost = result["results"]["body mass 300 kg"]["lqr"]["mean_cost"]
     heavy_lqr = baselines.baseline("lqr", {"params": {"body_mass": 300.0}})

@@ -10,11 +10,11 @@ import re
 import numpy as np
 import pytest
 
-from segway_gym.control import controllers, evaluation
-from segway_gym.control.estimation import FilteredPolicy, KalmanReadings, SteadyStateKalman, kalman_design
+from segway_gym.control.planar import controllers, evaluation
+from segway_gym.control.planar.estimation import FilteredPolicy, KalmanReadings, SteadyStateKalman, kalman_design
+from segway_gym.envs.planar.task import SegwayTask
+from segway_gym.envs.planar.vector import SegwayVectorEnv
 from segway_gym.envs.registration import ROBUST_DEFAULTS
-from segway_gym.envs.task import SegwayTask
-from segway_gym.envs.vector import SegwayVectorEnv
 from segway_gym.errors import ExportError
 
 # The suite's "robust, sensor 30x" sensor on the robust machines: what the filtered agents train on.
@@ -146,7 +146,7 @@ def test_a_filtered_policy_pickles_and_deep_copies_mid_episode():
 def test_a_residual_of_zeros_is_lqg_and_any_other_is_added_to_lqgs_action():
     """``lqg_residual``: behind the same filter, the action is lqg's plus the scaled network action; a network of
     zeros acts as lqg itself over whole episodes, with the motor's lag and delay of the robust machine."""
-    from segway_gym.control.estimation import lqg
+    from segway_gym.control.planar.estimation import lqg
 
     kwargs = {**DESIGN_KWARGS, "action_delay": 2}
     zeros = FilteredPolicy(controllers.ZeroPolicy(), kwargs, residual_scale=0.5)
@@ -239,7 +239,7 @@ def filtered_network(seed: int = 0, residual_scale: float | None = None):
 
 @pytest.mark.parametrize("residual_scale", [None, 0.5])
 def test_every_export_carries_the_filter_and_equals_the_policy_over_whole_episodes(tmp_path, residual_scale):
-    from segway_gym.control.estimation import lqg
+    from segway_gym.control.planar.estimation import lqg
     from segway_gym.export import ExportedPolicy, load_policy, write
     from segway_gym.rl.export import from_sb3
     from segway_gym.rl.sb3 import SegwaySB3VecEnv

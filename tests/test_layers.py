@@ -78,6 +78,37 @@ def test_every_import_runs_down_the_layers():
     assert not wrong, "\n".join(wrong)
 
 
+FAMILIES = ("planar", "two_wheel")
+"""The model families: each has a folder in envs/ and in control/ (and the two-wheeled one its physics in sim/)."""
+SHARED = ("segway_gym.envs.core", "segway_gym.control.common")
+"""What every family builds on: it imports no family's module."""
+REGISTRIES = ("segway_gym.envs.registration", "segway_gym.control.families")
+"""The records that name each family's parts: the only modules of envs/ and control/ that import several."""
+
+
+def family(module: str) -> str | None:
+    """The family ``module`` belongs to (None: shared, or above the families)."""
+    parts = module.split(".")
+    if len(parts) > 2 and parts[1] in ("envs", "control") and parts[2] in FAMILIES:
+        return parts[2]
+    return "two_wheel" if module == "segway_gym.sim.two_wheel" else None
+
+
+def test_no_family_imports_another():
+    # The two-wheeled physics builds on the planar physics (sim.physics, shared); nothing else crosses.
+    wrong = []
+    for module, targets in sorted(graph().items()):
+        mine = family(module)
+        shared = module.startswith(SHARED) or (module.startswith("segway_gym.sim.") and mine is None)
+        for target in sorted(targets):
+            theirs = family(target)
+            if theirs is not None and (shared and theirs is not None or mine is not None and theirs != mine):
+                wrong.append(f"{module} ({mine or 'shared'}) imports {target} ({theirs})")
+    assert not wrong, "\n".join(wrong)
+    assert family("segway_gym.envs.two_wheel.vector") == "two_wheel" and family("segway_gym.envs.core.contract") is None
+    assert set(REGISTRIES) <= set(graph())
+
+
 def test_no_module_imports_itself_through_others():
     edges = graph()
     index, low, stack, on_stack, circles = {}, {}, [], set(), []

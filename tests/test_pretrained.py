@@ -9,7 +9,7 @@ import pytest
 
 import segway_gym
 from segway_gym import pretrained
-from segway_gym.control.two_wheel_evaluation import scorer
+from segway_gym.control.families import control_of
 from segway_gym.envs import registration
 from segway_gym.export import ExportError
 
@@ -19,7 +19,7 @@ AGENTS = pretrained.available()
 
 def test_every_registered_env_ships_ppo_and_sac():
     assert {("Segway-v0", "ppo"), ("Segway-v0", "sac")} <= set(AGENTS)
-    assert {env_id for env_id, _ in AGENTS} <= set(registration.ENV_IDS + registration.TWO_WHEEL_ENV_IDS)
+    assert {env_id for env_id, _ in AGENTS} <= set(registration.ALL_ENV_IDS)
 
 
 @pytest.mark.parametrize(("env_id", "algo"), AGENTS)
@@ -50,7 +50,7 @@ def test_each_agent_still_meets_its_stated_figures(env_id, algo):
     entry, policy = pretrained.entry(env_id, algo), pretrained.load(env_id, algo)
     check = entry["check"]
     task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
-    score_against_lqr, _ = scorer(env_id)
+    score_against_lqr = control_of(env_id).score_against_lqr
     measured = score_against_lqr(policy, task, check["episodes"], check["seed"])
     assert measured["success_rate"] >= check["success_rate"]
     assert measured["cost_ratio_to_lqr"] <= check["max_cost_ratio_to_lqr"]

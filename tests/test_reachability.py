@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import run_script
 
-from segway_gym.control import controllers, evaluation, reachability
-from segway_gym.envs.segway import SegwayEnv
-from segway_gym.envs.task import SegwayTask
+from segway_gym.control.planar import controllers, evaluation, reachability
+from segway_gym.envs.planar.env import SegwayEnv
+from segway_gym.envs.planar.task import SegwayTask
 
 TASK = SegwayTask()
 TILTS, RATES = evaluation.roa_axes(TASK)  # evaluate.py's default map

@@ -6,9 +6,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from segway_gym.control import suite
+from segway_gym.control.common import TILT_BIASES
+from segway_gym.control.planar import suite
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.envs.registration import ROBUST_DEFAULTS
-from segway_gym.envs.task import SegwayTask
 
 SENSOR = ROBUST_DEFAULTS["obs_noise"]
 LEVELS = (1.0, 10.0, 30.0, 50.0)
@@ -51,7 +52,7 @@ def test_sensor_cells_scale_every_part_of_the_sensor_and_nothing_else(disturbanc
         assert task.sensor.obs_noise == pytest.approx([k * std for std in SENSOR])
         assert task.sensor.position_resolution == pytest.approx(k * ROBUST_DEFAULTS["position_resolution"])
         # The bias grows with the factor up to the tilt bias axis's worst level.
-        assert task.sensor.tilt_bias == pytest.approx(min(k * ROBUST_DEFAULTS["tilt_bias"], max(suite.TILT_BIASES)))
+        assert task.sensor.tilt_bias == pytest.approx(min(k * ROBUST_DEFAULTS["tilt_bias"], max(TILT_BIASES)))
         assert dataclasses.replace(task, sensor=base.sensor) == base
     assert task_of(cells("robust, sensor")[0]) == ROBUST  # 1 × is the robust default itself
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from segway_gym import SegwayVectorEnv
-from segway_gym.envs.threads import ThreadChooser
+from segway_gym.envs.core.threads import ThreadChooser
 
 
 def drive(chooser, cost, steps):

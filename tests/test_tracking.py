@@ -13,10 +13,10 @@ from gymnasium.utils.env_checker import check_env
 
 import segway_gym  # noqa: F401  (registers the ids)
 from segway_gym import SegwayEnv, SegwayVectorEnv, ShapedReward
-from segway_gym.control import controllers
-from segway_gym.envs import commands
+from segway_gym.control.planar import controllers
+from segway_gym.envs.core import commands
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.envs.registration import env_kwargs
-from segway_gym.envs.task import SegwayTask
 
 TRACKING_IDS = ["SegwayVelocity-v0", "SegwayGoto-v0"]
 BACKENDS = ["numpy", "numba"]
@@ -229,7 +229,7 @@ def test_trackers_read_the_command_column_and_refuse_what_they_cannot_do():
 @pytest.mark.parametrize("env_id", TRACKING_IDS)
 @pytest.mark.parametrize("batched", [False, True])
 def test_frames_show_the_command(env_id, batched):
-    from segway_gym.envs.rendering import COMMAND
+    from segway_gym.envs.core.drawing import COMMAND
 
     if batched:
         env = SegwayVectorEnv(1, render_mode="rgb_array", **env_kwargs(env_id))

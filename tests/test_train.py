@@ -311,7 +311,7 @@ def test_eval_conditions_record_each_conditions_success_and_pick_the_best_model_
 
 def test_the_condition_check_plays_each_condition_as_the_suite_does():
     # Same starts, machines, biases and noise as the suite's cell with that seed: LQR's success matches.
-    from segway_gym.control import baselines, suite
+    from segway_gym.control.planar import baselines, suite
     from segway_gym.envs.registration import ROBUST_DEFAULTS
 
     check = suite.ConditionCheck(dict(ROBUST_DEFAULTS), ["IMU noise 50 × robust", "tilt_bias_0_2_rad"], 12, 7)
@@ -356,7 +356,7 @@ def test_the_history_config_is_the_robust_bias_config_with_a_history_of_eight_re
     assert differ == {"n_timesteps", "frame_stack"} and entry["frame_stack"] == 8
     own, base_own = history[SCRIPT_SECTION]["SegwayRobust-v0"], robust[SCRIPT_SECTION]["SegwayRobust-v0"]
     assert own["train_env_kwargs"]["reset_noise"] == base_own["train_env_kwargs"]["reset_noise"]
-    from segway_gym.control.suite import conditions_named
+    from segway_gym.control.planar.suite import conditions_named
     from segway_gym.envs.registration import ROBUST_DEFAULTS
 
     heavy = conditions_named(["robust_sensor_30"])[0].env_kwargs_on(ROBUST_DEFAULTS)

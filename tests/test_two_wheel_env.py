@@ -14,25 +14,16 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import segway_gym
 from segway_gym import SegwayEnv, TwoWheelEnv, TwoWheelVectorEnv
-from segway_gym.control import two_wheel_control
-from segway_gym.envs import paths
+from segway_gym.control.two_wheel import controllers as two_wheel_control
+from segway_gym.envs.core.contract import PARAMS_INFO
 from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS
-from segway_gym.envs.task import PARAMS_INFO
-from segway_gym.envs.two_wheel_task import COST_TERMS, TwoWheelTask
+from segway_gym.envs.two_wheel import paths
+from segway_gym.envs.two_wheel.task import COST_TERMS, TwoWheelTask
 from segway_gym.sim import two_wheel
 from segway_gym.sim.two_wheel import TwoWheelParams
 
 IDS = segway_gym.TWO_WHEEL_ENV_IDS
 PERFECT_IDS = tuple(env_id for env_id in IDS if "param_ranges" not in TWO_WHEEL_DEFAULTS[env_id])
-
-
-@pytest.mark.filterwarnings("error")
-@pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("backend", ["python", "numba"])
-def test_both_checkers_pass_without_a_warning(env_id, backend):
-    gym_check_env(gym.make(env_id, backend=backend).unwrapped, skip_render_check=True)
-    gym_check_env(gym.make(env_id, render_mode="rgb_array", backend=backend).unwrapped)
-    sb3_check_env(gym.make(env_id, backend=backend).unwrapped, warn=True)
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -81,20 +72,6 @@ def test_a_larger_right_torque_turns_left():
     for _ in range(20):
         env.step(np.array([0.0, 0.2], dtype=np.float32))
     assert env.state[5] > 0  # counter-clockwise
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_same_seed_same_episode_and_the_draws_use_np_random(env_id):
-    def run(seed):
-        env = gym.make(env_id)
-        obs, _ = env.reset(seed=seed)
-        out = [obs]
-        for a in np.linspace(-0.3, 0.3, 50):
-            out.append(env.step(np.array([a, -a], dtype=np.float32))[0])
-        return np.array(out)
-
-    np.testing.assert_array_equal(run(4), run(4))
-    assert not np.array_equal(run(4), run(5))
 
 
 @pytest.mark.parametrize("env_id", PERFECT_IDS)
@@ -146,41 +123,6 @@ def _copy_episode(vec, i, env):
         env._path = vec._path[i].copy()
         env._path_rows = env._path.tolist()
         env._index = int(vec._index[i])
-
-
-@pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("backend", ["python", "numba"])
-def test_pickle_and_deepcopy_in_every_state(env_id, backend):
-    env = gym.make(env_id, render_mode="rgb_array", backend=backend)
-    for stage in ("new", "reset", "mid", "ended"):
-        if stage == "reset":
-            env.reset(seed=1)
-        elif stage == "mid":
-            for _ in range(30):
-                env.step(np.array([0.1, 0.3], dtype=np.float32))
-            env.render()
-        elif stage == "ended":
-            terminated = False
-            while not terminated:
-                terminated = env.step(np.array([1.0, 1.0], dtype=np.float32))[2]
-        for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
-            if stage == "new":
-                clone.reset(seed=3)
-                env_copy = copy.deepcopy(env)
-                env_copy.reset(seed=3)
-                np.testing.assert_array_equal(clone.unwrapped.state, env_copy.unwrapped.state)
-                continue
-            a = np.array([0.2, -0.1], dtype=np.float32)
-            if stage != "ended":
-                twin = copy.deepcopy(env)
-                np.testing.assert_array_equal(clone.step(a)[0], twin.step(a)[0])
-            np.testing.assert_array_equal(clone.unwrapped.state, env.unwrapped.state if stage == "ended"
-                                          else twin.unwrapped.state)
-    batch = TwoWheelVectorEnv(3, **TWO_WHEEL_DEFAULTS[env_id])
-    batch.reset(seed=0)
-    batch.step(np.zeros((3, 2)))
-    clone = pickle.loads(pickle.dumps(batch))
-    np.testing.assert_array_equal(clone.step(np.ones((3, 2)) * 0.1)[0], batch.step(np.ones((3, 2)) * 0.1)[0])
 
 
 @pytest.mark.parametrize("bad", [[0.1], [0.1, 0.2, 0.3], [np.nan, 0.0], [0.0, np.inf], "0.1", [True, False],
@@ -656,7 +598,7 @@ def test_bad_robust_arguments_are_refused_naming_them(kwargs, name):
 
 
 def test_a_push_is_drawn_as_an_arrow_over_the_body():
-    from segway_gym.envs.rendering import PUSH
+    from segway_gym.envs.core.drawing import PUSH
 
     env = gym.make("SegwayPathRobust-v0", render_mode="rgb_array", push_rate=5.0)
     env.reset(seed=0)
@@ -744,7 +686,7 @@ def test_the_single_env_backend_is_checked():
 CACHE_PROBE = """
 import numpy as np
 from segway_gym import TwoWheelEnv, TwoWheelVectorEnv
-from segway_gym.envs import two_wheel_kernels as kernels
+from segway_gym.envs.two_wheel import kernels as kernels
 env = TwoWheelVectorEnv(8, backend="numba", num_threads=1, goal="path", max_episode_steps=3)
 env.reset(seed=0)
 for _ in range(5):  # an end at step 3, then a restart with a new path

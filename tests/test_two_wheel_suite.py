@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import run_script
 
-from segway_gym.control import two_wheel_suite
-from segway_gym.control.two_wheel_suite import run_two_wheel_suite, two_wheel_conditions
+from segway_gym.control.two_wheel import suite as two_wheel_suite
+from segway_gym.control.two_wheel.suite import run_two_wheel_suite, two_wheel_conditions
 from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS, TWO_WHEEL_ROBUST_DEFAULTS
 
 

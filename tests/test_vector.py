@@ -6,7 +6,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from segway_gym import SegwayEnv, SegwayVectorEnv
-from segway_gym.control import controllers
+from segway_gym.control.planar import controllers
 
 
 def make(n=4, **kwargs):

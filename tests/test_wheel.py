@@ -78,7 +78,7 @@ def test_the_wheel_holds_every_file_of_the_package(wheel):
     assert not missing, f"the wheel lacks {missing}"
     # The data files the package reads at run time, by kind.
     for pattern in ("segway_gym/hyperparams/", "segway_gym/pretrained/manifest.json",
-                    "segway_gym/pretrained/Segway-v0/", "segway_gym/control/data/recovery_limit.npz",
+                    "segway_gym/pretrained/Segway-v0/", "segway_gym/control/planar/data/recovery_limit.npz",
                     "segway_gym/py.typed"):
         assert any(name.startswith(pattern) for name in inside), pattern
     # The license text itself, not only its SPDX name in the metadata.

@@ -160,7 +160,7 @@ def test_sb3_evaluation_sees_the_shorter_episodes_end():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from segway_gym.control.baselines import baseline
+    from segway_gym.control.planar.baselines import baseline
 
     lqr = baseline("lqr", {})
 
@@ -241,7 +241,7 @@ def test_the_wrapped_training_env_pickles_and_deep_copies(algo):
     import copy
     import pickle
 
-    from segway_gym.control.baselines import baseline
+    from segway_gym.control.planar.baselines import baseline
 
     lqr = baseline("lqr", {})
     env = wrapper_class(load_hyperparams(algo, "Segway-v0")["env_wrapper"])(gym.make("Segway-v0"))

@@ -1,8 +1,7 @@
 """The Sphinx extension of segway-gym's docs: a page per registered env, generated from the code at each build.
 
 As Gymnasium generates its env pages from the envs' docstrings, this writes
-``envs/<id>.md`` for every id of ``segway_gym.ENV_IDS`` and
-``segway_gym.TWO_WHEEL_ENV_IDS``: a frame rendered by the env itself (LQR riding
+``envs/<id>.md`` for every id of ``segway_gym.ALL_ENV_IDS``: a frame rendered by the env itself (LQR riding
 it for 1.5 s), what the id adds to its class's defaults,
 its spaces and episode length, and the manual, which is the docstring of the
 env class the id is registered with (turned from its reStructuredText roles and
@@ -71,13 +70,11 @@ def render_frame(env_id: str, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from segway_gym.control.controllers import lqr
-    from segway_gym.control.two_wheel_control import TwoWheelLQR
-    from segway_gym.envs.two_wheel_task import TwoWheelTask
+    from segway_gym.control.families import control_of
+    from segway_gym.envs.registration import env_kwargs
 
     env = gym.make(env_id, render_mode="rgb_array")
-    task = env.unwrapped.task
-    policy = TwoWheelLQR(task) if isinstance(task, TwoWheelTask) else lqr(task)
+    policy = control_of(env_id).baseline("lqr", env_kwargs(env_id))
     obs, _ = env.reset(seed=0)
     for _ in range(FRAME_STEPS):
         obs, _, terminated, truncated, _ = env.step(policy(obs))
@@ -149,7 +146,7 @@ def generate(app=None) -> None:
              "Every registered id, a page each. Importing `segway_gym` registers them; "
              '`gym.make("segway_gym:ID")` works without the import.', "",
              "| id | what it is |", "|---|---|"]
-    ids = segway_gym.ENV_IDS + segway_gym.TWO_WHEEL_ENV_IDS
+    ids = segway_gym.ALL_ENV_IDS
     index += [f"| [{env_id}]({slug(env_id)}.md) | {ENV_SUMMARIES[env_id]} |" for env_id in ids]
     index += ["", "```{toctree}", ":hidden:", "", *(slug(env_id) for env_id in ids), "```", ""]
     _write(ENV_DIR / "index.md", "\n".join(index))

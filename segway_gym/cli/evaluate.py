@@ -26,11 +26,11 @@ results.csv, results.md and the plots trajectories.png, returns.png and
 region_of_attraction.png (and with --video, one GIF per policy).
 
 --suite robust runs every policy over the robustness grid of
-segway_gym.control.suite instead (the nominal machine, each disturbance alone at
+segway_gym.control.planar.suite instead (the nominal machine, each disturbance alone at
 four levels, SegwayRobust-v0's default with its sensor scaled or its machine
 ranges widened, and that default itself) and writes robust.json, robust.csv,
 robust.md and robust.png to --out. On a two-wheeled env (--env SegwayPath-v0)
-it runs the two-wheeled grid of segway_gym.control.two_wheel_suite (a tyre
+it runs the two-wheeled grid of segway_gym.control.two_wheel.suite (a tyre
 mismatch among its disturbances, SegwayPathRobust-v0's default as its last cell).
 """
 
@@ -50,7 +50,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
 
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
-    from segway_gym.control.evaluation import ROA_GRID, ROA_MAX_RATE
+    from segway_gym.control.planar.evaluation import ROA_GRID, ROA_MAX_RATE
 
     parser = argparse.ArgumentParser(prog=prog, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -79,18 +79,30 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 def evaluate(args) -> dict:
     """What the command does: the table (or the suite's) of the POLICY arguments, and the files in --out."""
-    from segway_gym import policies
-    from segway_gym.control import benchmark, evaluation, reports
+    from segway_gym.envs.registration import family_of
     from segway_gym.rl.hyperparams import parse_overrides
 
-    if is_two_wheel(task_of(args)):
-        return evaluate_two_wheel(args, parse_overrides(args.env_kwargs, "--env-kwargs"))
-    resolved = policies.resolve(args.policies, parse_overrides(args.env_kwargs, "--env-kwargs"), args.algo,
+    overrides = parse_overrides(args.env_kwargs, "--env-kwargs")
+    env_id = task_of(args)
+    try:
+        family = family_of(env_id)
+    except ValueError:  # an id of no family: the planar pipeline says which ids it serves
+        family = family_of(None)
+    return EVALUATORS[family.name](args, overrides)
+
+
+def evaluate_planar(args, overrides: dict) -> dict:
+    """The table of the planar envs: their baselines and the policies trained on them, with the region of
+    attraction's map and the robustness suite."""
+    from segway_gym import policies
+    from segway_gym.control.common import suite_table
+    from segway_gym.control.planar import benchmark, evaluation, reports
+    resolved = policies.resolve(args.policies, overrides, args.algo,
                                 args.seed, args.env, args.trust_pickle)
     if args.suite:
         result = benchmark.robust_suite(benchmark.suite_policies(resolved.policies, args.policies),
                                         resolved.env_kwargs, args.episodes, args.seed)
-        print(reports.suite_table(result))
+        print(suite_table(result))
         if args.out is not None:
             written = reports.write_suite(result, args.out, plot=not args.no_plots)
             print(f"wrote {', '.join(written)} to {args.out}/")
@@ -123,19 +135,13 @@ def task_of(args) -> str | None:
     return None
 
 
-def is_two_wheel(env_id: str | None) -> bool:
-    from segway_gym.envs.registration import is_two_wheel as two_wheeled
-
-    return two_wheeled(env_id)
-
-
 def evaluate_two_wheel(args, overrides: dict) -> dict:
     """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines and the policies trained
     on them (SB3 models, exports, shipped agents), on the same episodes."""
-    from segway_gym.control import two_wheel_evaluation
-    from segway_gym.control.two_wheel_control import TWO_WHEEL_BASELINES, two_wheel_baseline
+    from segway_gym.control.two_wheel import evaluation as two_wheel_evaluation
+    from segway_gym.control.two_wheel.controllers import TWO_WHEEL_BASELINES, two_wheel_baseline
     from segway_gym.envs.registration import env_kwargs
-    from segway_gym.envs.two_wheel_task import TwoWheelTask
+    from segway_gym.envs.two_wheel.task import TwoWheelTask
     from segway_gym.policies import is_policy_file, policy_name, policy_task
 
     env_id = task_of(args)
@@ -186,22 +192,27 @@ def evaluate_two_wheel(args, overrides: dict) -> dict:
 
 
 def two_wheel_suite(args, policies: dict, kwargs: dict) -> dict:
-    """``--suite robust`` on a two-wheeled env (:mod:`segway_gym.control.two_wheel_suite`): a baseline (named)
+    """``--suite robust`` on a two-wheeled env (:mod:`segway_gym.control.two_wheel.suite`): a baseline (named)
     designed per condition, a learned policy as it is."""
     from tqdm import tqdm
 
-    from segway_gym.control import reports
-    from segway_gym.control.two_wheel_suite import run_two_wheel_suite, two_wheel_conditions
+    from segway_gym.control.common import suite_table
+    from segway_gym.control.planar import reports
+    from segway_gym.control.two_wheel.suite import run_two_wheel_suite, two_wheel_conditions
 
     conditions = two_wheel_conditions()
     with tqdm(total=len(conditions) * len(policies), desc="suite", leave=False, disable=None) as bar:
         result = run_two_wheel_suite(policies, args.episodes, args.seed, kwargs, conditions,
                                      progress=lambda text: (bar.set_postfix_str(text), bar.update()))
-    print(reports.suite_table(result))
+    print(suite_table(result))
     if args.out is not None:
         written = reports.write_suite(result, args.out, plot=not args.no_plots)
         print(f"wrote {', '.join(written)} to {args.out}/")
     return result
+
+
+EVALUATORS = {"planar": evaluate_planar, "two_wheel": evaluate_two_wheel}
+"""Each family's table (by :attr:`segway_gym.envs.core.family.Family.name`)."""
 
 
 def main(argv: list[str] | None = None, prog: str = "evaluate.py") -> int:
@@ -232,3 +243,4 @@ def main(argv: list[str] | None = None, prog: str = "evaluate.py") -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+

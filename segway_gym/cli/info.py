@@ -17,9 +17,9 @@ def envs(argv: list[str] | None = None, prog: str = "segway-gym envs") -> int:
     parser.parse_args(argv)
     import gymnasium as gym
 
-    from segway_gym.envs.registration import ENV_IDS, ENV_SUMMARIES, TWO_WHEEL_ENV_IDS
+    from segway_gym.envs.registration import ALL_ENV_IDS, ENV_SUMMARIES
 
-    for env_id in ENV_IDS + TWO_WHEEL_ENV_IDS:
+    for env_id in ALL_ENV_IDS:
         spec = gym.spec(env_id)
         env = gym.make(env_id)
         print(f"{env_id}: observation {env.observation_space.shape}, action {env.action_space.shape}, "

@@ -84,7 +84,7 @@ def summary(config, run_dir: Path, callback, seconds: float, evaluate: str = "py
     from rich.console import Console
     from rich.table import Table
 
-    from segway_gym.envs.registration import is_two_wheel
+    from segway_gym.envs.registration import DEFAULT_ENV_ID
     from segway_gym.rl.scoring import score
 
     final = callback.final
@@ -104,7 +104,7 @@ def summary(config, run_dir: Path, callback, seconds: float, evaluate: str = "py
     console.print(f"run folder: {run_dir}/  (model.zip: final; best_model.zip: the best evaluation of the run, "
                   f"{runs.BEST_RECORD}; config.yml, evaluations.csv, checkpoints/, monitor/, tensorboard/)")
     console.print(f"evaluate it: {evaluate} {run_dir / runs.BEST_MODEL} lqr --out {run_dir / 'eval'}"
-                  + (f" --env {config['env_id']}" if is_two_wheel(config["env_id"]) else ""))
+                  + (f" --env {config['env_id']}" if config["env_id"] != DEFAULT_ENV_ID else ""))
 
 
 def main(argv: list[str] | None = None, prog: str = "train.py") -> int:

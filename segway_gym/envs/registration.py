@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from segway_gym.envs.task import MAX_EPISODE_STEPS
+from segway_gym.envs.core.contract import MAX_EPISODE_STEPS
+from segway_gym.envs.core.family import Family
+from segway_gym.envs.planar.task import STATE_NAMES
+from segway_gym.sim import two_wheel
 
 ROBUST_DEFAULTS = {
     # A 35 kg chassis with a 50-120 kg rider; the joint centre of gravity 0.7-0.9 m above the axle
@@ -107,6 +110,23 @@ TWO_WHEEL_DEFAULTS = {"SegwayTurn-v0": {"goal": "ride"}, "SegwayPath-v0": PATH_D
 """Each two-wheeled env id (:class:`~segway_gym.envs.TwoWheelEnv`) and its keyword arguments."""
 
 TWO_WHEEL_ENV_IDS = tuple(TWO_WHEEL_DEFAULTS)
+"""The two-wheeled env ids: two wheels, two motors, on a floor."""
+
+PLANAR = Family("planar", ENV_DEFAULTS, env="segway_gym.envs.planar.env:SegwayEnv",
+                batch="segway_gym.envs.planar.vector:SegwayVectorEnv", task="segway_gym.envs.planar.task:SegwayTask",
+                state_names=STATE_NAMES, evaluations=frozenset({"eval_roa", "eval_conditions", "curriculum"}),
+                observation_filter=True, batch_wrappers=True)
+"""The Segway on a track (``docs/physics.md``): one wheel, one motor, the state (x, phi, x_dot, phi_dot)."""
+TWO_WHEEL = Family("two_wheel", TWO_WHEEL_DEFAULTS, env="segway_gym.envs.two_wheel.env:TwoWheelEnv",
+                   batch="segway_gym.envs.two_wheel.vector:TwoWheelVectorEnv",
+                   task="segway_gym.envs.two_wheel.task:TwoWheelTask", state_names=two_wheel.STATE_NAMES,
+                   env_backends=("python", "numba"))
+"""The two-wheeled Segway on a floor (``docs/physics.md``, "The two-wheeled Segway"): it turns by the difference
+of its wheel torques."""
+FAMILIES = (PLANAR, TWO_WHEEL)
+"""Every model family, in the order their ids are listed."""
+ALL_ENV_IDS = tuple(env_id for family in FAMILIES for env_id in family.ids)
+"""Every env id this package registers, family by family."""
 
 ENV_SUMMARIES = {
     DEFAULT_ENV_ID: "the perfect machine: known parameters, exact state, instant torque; balance at the origin",
@@ -123,41 +143,30 @@ ENV_SUMMARIES = {
 
 
 def register_envs() -> None:
-    """Register every env id (idempotent: importing the package twice registers once)."""
-    entry = {"entry_point": "segway_gym.envs.segway:SegwayEnv",
-             "vector_entry_point": "segway_gym.envs.vector:SegwayVectorEnv",
-             "max_episode_steps": MAX_EPISODE_STEPS}
-    for env_id, kwargs in ENV_DEFAULTS.items():
-        if env_id not in registry:
-            register(id=env_id, kwargs=dict(kwargs), **entry)
-    entry = {"entry_point": "segway_gym.envs.two_wheel:TwoWheelEnv",
-             "vector_entry_point": "segway_gym.envs.two_wheel_vector:TwoWheelVectorEnv",
-             "max_episode_steps": MAX_EPISODE_STEPS}
-    for env_id, kwargs in TWO_WHEEL_DEFAULTS.items():
-        if env_id not in registry:
-            register(id=env_id, kwargs=dict(kwargs), **entry)
+    """Register every family's env ids (idempotent: importing the package twice registers once)."""
+    for family in FAMILIES:
+        for env_id, kwargs in family.defaults.items():
+            if env_id not in registry:
+                register(id=env_id, kwargs=dict(kwargs), entry_point=family.env, vector_entry_point=family.batch,
+                         max_episode_steps=MAX_EPISODE_STEPS)
 
 
-def is_two_wheel(env_id: str | None) -> bool:
-    """Whether ``env_id`` is one of the two-wheeled ids (:data:`TWO_WHEEL_ENV_IDS`), whose task, batch, baselines
-    and evaluation are their own."""
-    return env_id in TWO_WHEEL_ENV_IDS
+def family_of(env_id: str | None) -> Family:
+    """The family of a registered id (None: the default task's, :data:`DEFAULT_ENV_ID`); ValueError naming the
+    ids otherwise."""
+    env_id = DEFAULT_ENV_ID if env_id is None else env_id
+    for family in FAMILIES:
+        if env_id in family.defaults:
+            return family
+    raise ValueError(f"unknown env id {env_id!r}: use one of {', '.join(ALL_ENV_IDS)}")
 
 
 def batch_class(env_id: str | None):
-    """The native batch of ``env_id``: :class:`~segway_gym.envs.TwoWheelVectorEnv` for a two-wheeled id, else
-    :class:`~segway_gym.envs.SegwayVectorEnv` (the planar ids, and None)."""
-    if is_two_wheel(env_id):
-        from segway_gym.envs.two_wheel_vector import TwoWheelVectorEnv
-
-        return TwoWheelVectorEnv
-    from segway_gym.envs.vector import SegwayVectorEnv
-
-    return SegwayVectorEnv
+    """The native batch of ``env_id``'s family (:func:`family_of`: None is the default task's)."""
+    return family_of(env_id).batch_class()
 
 
 def env_kwargs(env_id: str, overrides: dict | None = None) -> dict:
     """The keyword arguments of a registered Segway env id, with ``overrides`` on top."""
-    if env_id not in ENV_IDS + TWO_WHEEL_ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}: use one of {', '.join(ENV_IDS + TWO_WHEEL_ENV_IDS)}")
+    family_of(env_id)  # a one-line error for an id of no family
     return {**registry[env_id].kwargs, **(overrides or {})}

@@ -19,9 +19,10 @@ from typing import Any
 
 import gymnasium as gym
 
-from segway_gym.envs import commands
-from segway_gym.envs.actions import validate_single
-from segway_gym.envs.reward import RewardWeights, cost_terms, reward_from_cost, total_cost
+from segway_gym.envs.core import commands
+from segway_gym.envs.core.actions import validate_single
+from segway_gym.envs.core.reward import reward_from_cost
+from segway_gym.envs.planar.reward import RewardWeights, cost_terms, total_cost
 from segway_gym.sim.validation import importable_class
 
 
@@ -30,7 +31,7 @@ class ShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     The reward is recomputed from the true state after the step and the clipped
     action, with the env's own weights but those given here (any
-    :class:`~segway_gym.envs.reward.RewardWeights` field: ``position_weight=1.0``,
+    :class:`~segway_gym.envs.planar.reward.RewardWeights` field: ``position_weight=1.0``,
     say). Termination and ``info`` (the env's own cost terms) are unchanged.
     Training with it and scoring with the env's own reward is how the tuned
     configurations make the slow return to x = 0 worth learning.

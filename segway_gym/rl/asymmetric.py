@@ -87,11 +87,9 @@ def is_asymmetric(policy_class) -> bool:
 
 def state_size(env_id: str | None) -> int:
     """How many columns of true state ``observe_state`` appends for ``env_id`` (4 on a track, 7 on a floor)."""
-    from segway_gym.envs.registration import is_two_wheel
-    from segway_gym.envs.task import STATE_NAMES
-    from segway_gym.sim import two_wheel
+    from segway_gym.envs.registration import family_of
 
-    return len(two_wheel.STATE_NAMES if is_two_wheel(env_id) else STATE_NAMES)
+    return len(family_of(env_id).state_names)
 
 
 POLICIES = {

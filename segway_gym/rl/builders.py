@@ -9,7 +9,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from segway_gym.envs.task import SegwayTask
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.errors import ConfigError
 from segway_gym.rl import runs
 from segway_gym.rl.algorithms import algorithm_class

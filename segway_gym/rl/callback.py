@@ -15,10 +15,8 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from segway_gym.control import evaluation, reachability, suite, two_wheel_evaluation
-from segway_gym.control.baselines import baseline
-from segway_gym.control.two_wheel_control import two_wheel_baseline
-from segway_gym.envs.registration import is_two_wheel
+from segway_gym.control.families import control_of
+from segway_gym.control.planar import reachability, suite
 from segway_gym.rl import runs
 from segway_gym.rl.builders import keep_torch_threads, training_curriculum, training_kwargs
 from segway_gym.rl.config import task_kwargs
@@ -48,15 +46,12 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
         def __init__(self):
             super().__init__()
             self.eval_seed = EVAL_SEED_OFFSET + config["seed"]
-            self.two_wheel = is_two_wheel(config["env_id"])
-            if self.two_wheel:  # its own batch and metrics; the planar extras are refused by the config's check
-                self.lqr = self.measure(two_wheel_baseline("lqr", env_kwargs))
-                self.roa = None
-            else:
-                self.starts = evaluation.start_states(env_kwargs, hp["eval_episodes"], self.eval_seed)
-                reference = baseline("lqr", env_kwargs)
-                self.lqr = self.measure(reference)
-                self.roa = reachability.RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
+            # The family's own episodes and metrics; extras it does not serve are refused by the config's check.
+            self.family = control_of(config["env_id"])
+            self.measure = self.family.evaluator(env_kwargs, hp["eval_episodes"], self.eval_seed)
+            reference = self.family.baseline("lqr", env_kwargs)
+            self.lqr = self.measure(reference)
+            self.roa = reachability.RegionOfAttraction(env_kwargs, reference) if hp.get("eval_roa") else None
             self.curriculum = training_curriculum(config, training_kwargs(config, env_kwargs))
             self.curriculum_stage: int | None = None
             self.conditions = None
@@ -124,18 +119,10 @@ def make_callback(folder: RunFolder, config: dict, stopper: StopOnSignal,
                 return False
             return True
 
-        def measure(self, policy) -> dict:
-            """The metrics of ``policy`` on the run's fixed evaluation episodes (the task family's own)."""
-            if self.two_wheel:
-                return two_wheel_evaluation.summarize(
-                    two_wheel_evaluation.rollout(policy, env_kwargs, hp["eval_episodes"], self.eval_seed))
-            return evaluation.summarize(evaluation.rollout(policy, env_kwargs, self.starts))
-
         def evaluate(self) -> dict:
             normalizer = self.vecnormalize()
             policy = run_policy(SB3Policy(self.model, normalizer, hp.get("frame_stack", 1)), hp, env_kwargs)
-            ratios = two_wheel_evaluation.add_lqr_ratios if self.two_wheel else evaluation.add_lqr_ratios
-            metrics = ratios(self.measure(policy), self.lqr)
+            metrics = self.family.add_lqr_ratios(self.measure(policy), self.lqr)
             if self.roa is not None:
                 metrics.update(self.roa.measure(policy))
             if self.conditions is not None:

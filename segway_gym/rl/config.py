@@ -161,17 +161,21 @@ def asymmetric_critic(config: dict) -> bool:
     return True
 
 
+EXTRA_EVALUATIONS = ("eval_roa", "eval_conditions", "curriculum")
+"""The training run's evaluations beyond the fixed episodes, which only some families serve
+(:attr:`segway_gym.envs.core.family.Family.evaluations`)."""
+
+
 def check_task(config: dict) -> None:
     """The run's task (a registered id's, with the run's env settings) validated as the env will: a one-line
     ConfigError before anything is built. Ids other than segway-gym's are left to their envs. The two-wheeled
     ids have none of the planar evaluations' extras (the region of attraction, the robustness conditions, the
     sensor curriculum): asking for one is refused here too."""
-    from segway_gym.envs.registration import ENV_IDS, is_two_wheel
-    from segway_gym.envs.task import SegwayTask
-    from segway_gym.envs.two_wheel_task import TwoWheelTask
+    from segway_gym.envs.registration import ALL_ENV_IDS, family_of
 
     hp = config["hyperparams"]
-    if hp.get("observation_filter") and config["env_id"] not in ENV_IDS:
+    family = family_of(config["env_id"]) if config["env_id"] in ALL_ENV_IDS else None
+    if hp.get("observation_filter") and not (family and family.observation_filter):
         raise ConfigError(f"observation_filter: the filter is designed for the planar tasks' sensors, not "
                           f"{config['env_id']}'s")
     if hp.get("observation_filter") and hp.get("frame_stack", 1) > 1:
@@ -180,19 +184,17 @@ def check_task(config: dict) -> None:
     if hp.get("observation_filter") and hp.get("curriculum"):
         raise ConfigError("observation_filter with a curriculum: the filter is designed for the training env's "
                           "sensor, which a curriculum changes")
-    if config["env_id"] not in ENV_IDS and not is_two_wheel(config["env_id"]):
+    if family is None:
         return
-    task = TwoWheelTask if is_two_wheel(config["env_id"]) else SegwayTask
     try:
-        task.from_kwargs(**task_kwargs(config))
+        family.task_class().from_kwargs(**task_kwargs(config))
     except (TypeError, ValueError) as error:
         raise ConfigError(f"env settings: {error}") from None
     asymmetric_critic(config)  # refused here, before a folder is made, where it cannot be had
-    if is_two_wheel(config["env_id"]):
-        planar_only = [key for key in ("eval_roa", "eval_conditions", "curriculum") if hp.get(key)]
-        if planar_only:
-            raise ConfigError(f"{', '.join(planar_only)}: the planar envs' evaluations; {config['env_id']} has "
-                              f"none of them yet")
+    missing = [key for key in EXTRA_EVALUATIONS if hp.get(key) and key not in family.evaluations]
+    if missing:
+        raise ConfigError(f"{', '.join(missing)}: the planar envs' evaluations; {config['env_id']} has none of them "
+                          f"yet")
 
 
 def source_commit() -> str:
@@ -246,13 +248,13 @@ def check_config(config: Any, path: Path) -> dict:
 def check_batched(env_id: str, hyperparams: dict) -> None:
     """What ``--vec-env batched`` needs: a registered Segway id, and env_wrapper entries the batch can equal
     (``ShapedReward``, ``ShorterEpisodes``; none for a two-wheeled id); ConfigError naming the way out otherwise."""
-    from segway_gym.envs.registration import ENV_IDS, TWO_WHEEL_ENV_IDS, is_two_wheel
+    from segway_gym.envs.registration import ALL_ENV_IDS, family_of
     from segway_gym.envs.wrappers import as_env_kwargs
 
-    if env_id not in ENV_IDS + TWO_WHEEL_ENV_IDS:
-        raise ConfigError(f"--vec-env batched serves {', '.join(ENV_IDS + TWO_WHEEL_ENV_IDS)}; use --vec-env dummy "
-                          f"or subproc for {env_id}")
-    if is_two_wheel(env_id) and hyperparams.get("env_wrapper"):
+    if env_id not in ALL_ENV_IDS:
+        raise ConfigError(f"--vec-env batched serves {', '.join(ALL_ENV_IDS)}; use --vec-env dummy or subproc for "
+                          f"{env_id}")
+    if hyperparams.get("env_wrapper") and not family_of(env_id).batch_wrappers:
         raise ConfigError(f"--vec-env batched runs {env_id} without wrappers (its env_wrapper entries are the planar "
                           f"envs'); use --vec-env dummy or subproc")
     try:
@@ -313,7 +315,7 @@ def task_kwargs(config: dict) -> dict:
     """The evaluation task of a run: its env id's registered arguments with the run's env_kwargs on top."""
     from segway_gym.envs import registration
 
-    if config["env_id"] in registration.ENV_IDS + registration.TWO_WHEEL_ENV_IDS:
+    if config["env_id"] in registration.ALL_ENV_IDS:
         return registration.env_kwargs(config["env_id"], config["env_kwargs"])
     return dict(config["env_kwargs"])
 

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from segway_gym.envs.task import SegwayTask
+from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.sim.validation import integer, number, numbers
 
 LEVEL_KEYS = ("obs_noise", "tilt_bias")
-"""What a curriculum may grow: :meth:`segway_gym.envs.task.SegwayTask.with_sensor`'s arguments."""
+"""What a curriculum may grow: :meth:`segway_gym.envs.planar.task.SegwayTask.with_sensor`'s arguments."""
 KEYS = (*LEVEL_KEYS, "until", "stages")
 
 

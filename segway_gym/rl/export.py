@@ -18,7 +18,7 @@ def export_model(model_path: str | Path, out: str | Path, algo: str | None = Non
     function of a ``.c`` export."""
     import stable_baselines3
 
-    from segway_gym.control.estimation import FilteredPolicy
+    from segway_gym.control.planar.estimation import FilteredPolicy
     from segway_gym.envs import registration
     from segway_gym.rl import models
     from segway_gym.version import __version__
@@ -26,7 +26,7 @@ def export_model(model_path: str | Path, out: str | Path, algo: str | None = Non
     model_path = Path(model_path)
     algo, env_id, env_kwargs = models.model_settings(model_path, algo)
     env_id = env_id or registration.DEFAULT_ENV_ID
-    known = env_id in registration.ENV_IDS + registration.TWO_WHEEL_ENV_IDS
+    known = env_id in registration.ALL_ENV_IDS
     task = registration.env_kwargs(env_id, env_kwargs) if known else env_kwargs
     loaded = models.load_model(model_path, task, algo, trust_pickle, env_id=env_id)
     extra = {}

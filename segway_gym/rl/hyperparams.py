@@ -56,7 +56,7 @@ SECTIONS = (SCRIPT_SECTION, SEARCH_SECTION)
 UNSUPPORTED_ZOO_KEYS = ("callback", "vec_env_wrapper", "monitor_kwargs")
 OBSERVATION_FILTERS = ("kalman",)
 """What ``observation_filter`` may name: ``kalman``, the policy acts on a steady-state Kalman filter's estimate of the
-state instead of the raw readings (:class:`segway_gym.control.estimation.FilteredPolicy`; planar tasks)."""
+state instead of the raw readings (:class:`segway_gym.control.planar.estimation.FilteredPolicy`; planar tasks)."""
 FRAME_STACK_MAX = 64
 """The most observations ``frame_stack`` may stack (RL Zoo's key: SB3's VecFrameStack over the training env)."""
 DEFAULTS = {"policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 1, "eval_freq": 10_000, "eval_episodes": 20,
@@ -199,7 +199,7 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
         raise ConfigError(f"observation_filter must be one of {', '.join(OBSERVATION_FILTERS)} (or left out), "
                           f"got {hp['observation_filter']!r}")
     if hp.get("lqg_residual") is not None:
-        from segway_gym.control.estimation import check_residual_scale
+        from segway_gym.control.planar.estimation import check_residual_scale
 
         if hp.get("observation_filter") != "kalman":
             raise ConfigError("lqg_residual needs observation_filter: kalman (the residual acts on lqg's estimate)")
@@ -210,7 +210,7 @@ def complete(hyperparams: dict[str, Any], algo: str) -> dict[str, Any]:
     if not isinstance(hp.get("eval_roa", False), bool):
         raise ConfigError(f"eval_roa must be true or false, got {hp['eval_roa']!r}")
     if hp.get("eval_conditions") is not None:
-        from segway_gym.control.suite import conditions_named
+        from segway_gym.control.planar.suite import conditions_named
 
         try:
             conditions_named(hp["eval_conditions"])

@@ -218,13 +218,13 @@ def load_model(path: str | Path, env_kwargs: dict, algo: str | None = None, trus
 
 def run_policy(policy: SB3Policy, hyperparams: dict | None, env_kwargs: dict):
     """``policy`` as its run acts: behind a Kalman filter designed for ``env_kwargs``'s task where the run was
-    trained with ``observation_filter: kalman`` (:class:`segway_gym.control.estimation.FilteredPolicy`, which
+    trained with ``observation_filter: kalman`` (:class:`segway_gym.control.planar.estimation.FilteredPolicy`, which
     the evaluations design anew for each condition they run; a residual on lqg's action with ``lqg_residual``), else
     as it is."""
     if (hyperparams or {}).get("observation_filter") != "kalman":
         return policy
-    from segway_gym.control.estimation import FilteredPolicy
-    from segway_gym.control.evaluation import designed_for
+    from segway_gym.control.common import designed_for
+    from segway_gym.control.planar.estimation import FilteredPolicy
 
     return FilteredPolicy(policy, designed_for(env_kwargs), residual_scale=hyperparams.get("lqg_residual"))
 

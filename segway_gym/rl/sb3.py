@@ -16,10 +16,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn, VecEnvWrapper
 
-from segway_gym.envs.registration import batch_class, is_two_wheel
-from segway_gym.envs.task import PARAMS_INFO
-from segway_gym.envs.task import STATE_NAMES as PLANAR_STATE
-from segway_gym.sim.two_wheel import STATE_NAMES as TWO_WHEEL_STATE
+from segway_gym.envs.core.contract import PARAMS_INFO
+from segway_gym.envs.registration import family_of
 
 
 def _rows(info: dict, rows: np.ndarray) -> list[dict[str, Any]]:
@@ -64,13 +62,14 @@ class SegwaySB3VecEnv(VecEnv):
 
     def __init__(self, num_envs: int = 1, seed: int | None = None, env_id: str | None = None,
                  observe_state: bool = False, **env_kwargs: Any):
-        self.venv = batch_class(env_id)(num_envs=num_envs, **env_kwargs)
+        family = family_of(env_id)
+        self.venv = family.batch_class()(num_envs=num_envs, **env_kwargs)
         self.observe_state = bool(observe_state)
         space = self.venv.single_observation_space
         if self.observe_state:
             from gymnasium import spaces
 
-            state_size = len(TWO_WHEEL_STATE if is_two_wheel(env_id) else PLANAR_STATE)  # asymmetric.state_size
+            state_size = len(family.state_names)  # asymmetric.state_size
             bound = np.finfo(np.float32).max
             space = spaces.Box(np.concatenate([space.low, np.full(state_size, -bound, np.float32)]),
                                np.concatenate([space.high, np.full(state_size, bound, np.float32)]), dtype=np.float32)
@@ -152,17 +151,17 @@ class SegwaySB3VecEnv(VecEnv):
 
 class KalmanObservation(VecEnvWrapper):
     """A VecEnv whose observations' readings are a Kalman filter's estimate of the state
-    (:class:`segway_gym.control.estimation.KalmanReadings`, designed for ``env_kwargs``'s task): the training
-    env of a run with ``observation_filter: kalman``, as :class:`~segway_gym.control.estimation.FilteredPolicy`
+    (:class:`segway_gym.control.planar.estimation.KalmanReadings`, designed for ``env_kwargs``'s task): the training
+    env of a run with ``observation_filter: kalman``, as :class:`~segway_gym.control.planar.estimation.FilteredPolicy`
     filters in evaluation. The filter follows the actions each env is given; an env that ends starts its
     filter anew, and its ``terminal_observation`` is filtered as the episode's last. With ``residual_scale``
     (``lqg_residual``) the agent's actions are residuals: each env is given lqg's action plus the scaled residual.
     """
 
     def __init__(self, venv: VecEnv, env_kwargs: dict, residual_scale: float | None = None):
-        from segway_gym.control.estimation import KalmanReadings
-        from segway_gym.control.evaluation import designed_for
-        from segway_gym.envs.task import SegwayTask
+        from segway_gym.control.common import designed_for
+        from segway_gym.control.planar.estimation import KalmanReadings
+        from segway_gym.envs.planar.task import SegwayTask
 
         super().__init__(venv)
         self.readings = KalmanReadings(SegwayTask.from_kwargs(**designed_for(env_kwargs)),

@@ -17,15 +17,11 @@ import tempfile
 from pathlib import Path
 
 from segway_gym import pretrained
-from segway_gym.control.two_wheel_evaluation import scorer
+from segway_gym.control.families import control_of
 from segway_gym.export import with_memory
 from segway_gym.rl import models, runs
 from segway_gym.rl.config import source_commit
 
-REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to_lqr", "return_ratio_to_lqr", "rms_tilt",
-            "max_abs_x", "settling_time")
-"""What the manifest records of a planar agent's evaluation (a two-wheeled agent's:
-:data:`segway_gym.control.two_wheel_evaluation.TWO_WHEEL_REPORTED`)."""
 CHECK_MARGIN = 0.05
 """How much dearer than when it shipped (relative cost to LQR) the check lets an agent become."""
 
@@ -80,7 +76,8 @@ def ship(model_path: str | Path, algo: str | None = None, episodes: int = 100, s
         policy, _ = export_model(model_path, Path(folder) / "policy.npz", algo)
     env_id = policy.metadata["env_id"]
     task = registration.env_kwargs(env_id, policy.metadata["env_kwargs"])
-    score_against_lqr, reported = scorer(env_id, REPORTED)
+    family = control_of(env_id)
+    score_against_lqr, reported = family.score_against_lqr, family.reported
     acting = with_memory(policy)  # as pretrained.load gives it: a filter or an LSTM keeps its state per episode
     figures = score_against_lqr(acting, task, episodes, seed)
     check = score_against_lqr(acting, task, check_episodes, check_seed)

@@ -28,7 +28,7 @@ from stable_baselines3.td3.policies import Actor as TD3Actor
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 
-from segway_gym.envs.commands import STATE_COLUMNS
+from segway_gym.envs.core.commands import STATE_COLUMNS
 
 
 class ScaledObservation(BaseFeaturesExtractor):

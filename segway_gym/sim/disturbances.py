@@ -28,7 +28,6 @@ from typing import ClassVar
 import numpy as np
 
 from segway_gym.sim.params import PARAM_FIELDS, PARAM_LIMITS, SegwayParams
-from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS, TwoWheelParams
 from segway_gym.sim.validation import integer, interval, non_negative, numbers, positive
 
 
@@ -103,16 +102,6 @@ class MachineRandomization:
 
     def env_kwargs(self) -> dict:
         return {"param_ranges": {name: [low, high] for name, low, high in self.param_ranges}} if self.enabled else {}
-
-
-@dataclass(frozen=True)
-class TwoWheelRandomization(MachineRandomization):
-    """:class:`MachineRandomization` of the two-wheeled machine: each named
-    :class:`~segway_gym.sim.two_wheel.TwoWheelParams` field uniform in its range."""
-
-    fields: ClassVar[tuple[str, ...]] = TWO_WHEEL_FIELDS
-    machine_class: ClassVar[str] = "TwoWheelParams"
-    params_class: ClassVar[type] = TwoWheelParams
 
 
 @dataclass(frozen=True)

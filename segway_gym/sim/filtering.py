@@ -1,10 +1,10 @@
 """A steady-state Kalman filter's step and a delay's actions in flight, as pure functions of numpy arrays.
 
 The filter's design (its model and gains, from the task's declared sensor and
-motor) is :func:`segway_gym.control.estimation.kalman_design`; what it does each
+motor) is :func:`segway_gym.control.planar.estimation.kalman_design`; what it does each
 step is here, once, for everything that runs it: ``lqg`` and the filtered
 agents' front end in evaluation and training
-(:class:`~segway_gym.control.estimation.SteadyStateKalman`), and an exported
+(:class:`~segway_gym.control.planar.estimation.SteadyStateKalman`), and an exported
 filtered policy (:class:`~segway_gym.export.policy.ExportedPolicy`), whose
 ONNX graph and C source write the same three lines in their own languages.
 Each function works on a batch: one row per env.

@@ -18,7 +18,7 @@ so one formula serves three callers:
 * Python floats with ``math.sin``/``math.cos`` (the default): the fast path of
   the single environment, with no numpy call overhead;
 * numpy arrays of many states with ``numpy.sin``/``numpy.cos``;
-* compiled loops: :mod:`segway_gym.envs.kernels` hands these same functions to numba.
+* compiled loops: :mod:`segway_gym.envs.planar.kernels` hands these same functions to numba.
 
 States are 4-tuples (or any 4-sequence) whose items are floats or equally
 shaped arrays.

@@ -2,7 +2,7 @@
 
 The physics functions take their ``sin`` and ``cos`` as arguments
 (:mod:`segway_gym.sim.physics`). The single env hands them ``math``'s, the numpy
-backend ``numpy``'s, and the numba kernels (:mod:`segway_gym.envs.kernels`)
+backend ``numpy``'s, and the numba kernels (:mod:`segway_gym.envs.planar.kernels`)
 these. A call to the C library's ``sin`` is opaque to LLVM: compiled, every env's
 RK4 step then makes four scalar ``sincos`` calls, which take most of its time.
 These functions are plain multiply-adds, so LLVM vectorises the whole step

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
 from segway_gym.sim import physics
+from segway_gym.sim.disturbances import MachineRandomization
 from segway_gym.sim.params import MachineParams, ParamsTuple, SegwayParams
 
 STATE_NAMES = ("x", "y", "heading", "pitch", "speed", "yaw_rate", "pitch_rate")
@@ -354,3 +355,13 @@ def motor_power(state, left_torque, right_torque, machine: TwoWheelModel):
     left_rate, right_rate = wheel_rates(state, machine)
     pitch_rate = state[6]
     return left_torque * (left_rate - pitch_rate) + right_torque * (right_rate - pitch_rate)
+
+
+@dataclass(frozen=True)
+class TwoWheelRandomization(MachineRandomization):
+    """:class:`~segway_gym.sim.disturbances.MachineRandomization` of the two-wheeled machine: each named
+    :class:`TwoWheelParams` field uniform in its range."""
+
+    fields: ClassVar[tuple[str, ...]] = TWO_WHEEL_FIELDS
+    machine_class: ClassVar[str] = "TwoWheelParams"
+    params_class: ClassVar[type] = TwoWheelParams

@@ -1,0 +1,1 @@
+"""The planar Segway on a track (``Segway-v0`` and its tasks): task, step, env, batch, kernels, rendering."""
