@@ -27,13 +27,13 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m ruff check .
-	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2
+	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2 --dist loadgroup
 
 # The edit loop: everything but the tests marked slow (training runs, PostgreSQL, RL Zoo, trajectory
 # optimisation, killed subprocesses, the wheel); make test runs them all.
 test-fast: $(STAMP)
 	$(PY) -m ruff check .
-	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2 -m "not slow"
+	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow"
 
 # The documentation site (Sphinx, MyST, furo): warnings are errors, then no broken internal link.
 docs: $(STAMP)

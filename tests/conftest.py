@@ -151,3 +151,12 @@ def step_backends_alike(envs, action) -> np.ndarray:
         else:
             np.testing.assert_allclose(i1[key], i2[key], rtol=1e-12, atol=1e-9, err_msg=key)
     return te1 | tr1
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests that compile numba kernels run on one xdist worker (``--dist loadgroup``, as make test runs
+    them): each kernel variant then compiles once per run and the other worker loads it from numba's cache,
+    where two workers compiling the same variants side by side cost 10-40 s each, twice."""
+    for item in items:
+        if "numba" in item.nodeid or "compiled" in item.name:
+            item.add_marker(pytest.mark.xdist_group("numba"))

@@ -15,7 +15,7 @@ picks and signs one of them. Rounding to the nearest integer adds and
 subtracts 1.5·2^52 (no rounding call), and the quadrant's choice is arithmetic
 on 0s and 1s (no branch): both are exact in floating point.
 
-Accuracy (checked in ``tests/test_physics.py``): within 2 ulp of ``math.sin``
+Accuracy (checked in ``tests/planar/test_physics.py``): within 2 ulp of ``math.sin``
 and ``math.cos`` for ``|x| < 2^20·π/2`` (1.6 million rad, a quarter of a
 million turns), or within 1e-24 at their zeros (x a multiple of π/2 to the last bit).
 Beyond that the reduction loses digits, and past 2^51 it fails;

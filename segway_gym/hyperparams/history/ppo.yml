@@ -1,5 +1,5 @@
 # PPO with a history of its readings on SegwayRobust-v0 (issue "Seeing through the noise"): the robust
-# bias agent's configuration (robust/ppo.yml; tests/test_train.py checks that they agree) with the last
+# bias agent's configuration (robust/ppo.yml; tests/rl/test_train.py checks that they agree) with the last
 # eight observations as the policy's input (frame_stack, RL Zoo's key: SB3's VecFrameStack), trained on
 # the robust machines with their whole sensor 30 times as noisy (the suite's "robust, sensor 30x"), and
 # its best model chosen on the heaviest noise cells. What it reaches: docs/results.md, "Agents with memory".

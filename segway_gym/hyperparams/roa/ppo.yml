@@ -1,5 +1,5 @@
 # PPO on Segway-v0 for a larger region of attraction (README "Evaluate"): ppo.yml's Segway-v0 entry
-# (tests/test_train.py checks that they agree), trained from starts across the whole map that
+# (tests/rl/test_train.py checks that they agree), trained from starts across the whole map that
 # evaluate.py draws (|phi0| up to the 0.5 rad tilt limit, |phi_dot0| up to 2.5 rad/s), with twice
 # the alive bonus and the cost cap in training, half the epochs per update, and with its best
 # model chosen on the map.

@@ -1,5 +1,5 @@
 # PPO on SegwayRobust-v0 trained to hold a large IMU tilt bias (README "Robustness"): ppo.yml's
-# SegwayRobust-v0 entry (tests/test_train.py checks that they agree) with a stiffer position term, a
+# SegwayRobust-v0 entry (tests/rl/test_train.py checks that they agree) with a stiffer position term, a
 # larger alive bonus and training starts across the track, and with its best model chosen on two of
 # the robustness suite's conditions. An RL Baselines3 Zoo config too (RL Zoo ignores the train.py
 # section, and with it the wide starts):

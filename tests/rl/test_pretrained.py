@@ -13,7 +13,7 @@ from segway_gym.control.families import control_of
 from segway_gym.envs import registration
 from segway_gym.export import ExportError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 AGENTS = pretrained.available()
 
 

@@ -226,7 +226,7 @@ def test_tiny_soak_keeps_rss_flat():
     import importlib.util
     from pathlib import Path
 
-    spec = importlib.util.spec_from_file_location("soak", Path(__file__).parent.parent / "bench" / "soak_vector.py")
+    spec = importlib.util.spec_from_file_location("soak", Path(__file__).parents[2] / "bench" / "soak_vector.py")
     soak = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(soak)
     readings = soak.soak(env_steps=400 * 256, num_envs=256, samples=8)

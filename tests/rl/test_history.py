@@ -53,7 +53,7 @@ def test_the_shell_acts_on_single_and_batched_observations_and_refuses_what_cann
 @pytest.mark.slow
 def test_a_frame_stacked_run_trains_resumes_exports_and_evaluates_alike_in_every_format(tmp_path):
     from tests.conftest import run_script
-    from tests.test_export import compile_c
+    from tests.rl.test_export import compile_c
 
     run = tmp_path / "run"
     first = run_script("train.py", "--algo", "ppo", "--env", "SegwayRobust-v0", "--set", "frame_stack:3",

@@ -1,5 +1,6 @@
 """The packaged hyperparameter files as RL Baselines3 Zoo configs: parsing, wrappers, and RL Zoo itself."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -25,7 +26,7 @@ from segway_gym.rl.hyperparams import (
     resolve_policy,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 FILES = sorted(HYPERPARAMS_DIR.glob("*.yml"))
 """One file per algorithm, named as RL Zoo names them."""
 ALL_FILES = sorted(HYPERPARAMS_DIR.rglob("*.yml"))
@@ -200,27 +201,42 @@ def test_env_kwargs_of_a_file_are_the_runs_task(tmp_path):
     assert "env_kwargs" not in config["hyperparams"]
 
 
-ENTRIES = [(path, env_id) for path in ALL_FILES for env_id in yaml.safe_load(path.read_text())
-           if env_id not in SECTIONS]
-"""Every entry of every packaged hyperparameter file: (file, env id)."""
+ENTRIES = {path: [env_id for env_id in yaml.safe_load(path.read_text()) if env_id not in SECTIONS]
+           for path in ALL_FILES}
+"""Every entry of every packaged hyperparameter file: {file: its env ids}."""
+
+# RL Zoo's own command, unmodified, once per entry: in one process per file, as ``python -m rl_zoo3.train`` would
+# run each (importing torch, SB3 and RL Zoo once per file rather than once per entry halves the test's time).
+ZOO_TRAIN_EACH = """
+import json, sys
+import rl_zoo3.train
+for argv in json.loads(sys.argv[1]):
+    sys.argv = ["rl_zoo3.train", *argv]
+    rl_zoo3.train.train()
+"""
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("path", "env_id"), ENTRIES, ids=[f"{file_id(p)}-{e}" for p, e in ENTRIES])
-def test_unmodified_rl_zoo_trains_every_entry_of_every_packaged_file(path, env_id, tmp_path):
+@pytest.mark.parametrize("path", ALL_FILES, ids=file_id)
+def test_unmodified_rl_zoo_trains_every_entry_of_every_packaged_file(path, tmp_path):
     pytest.importorskip("rl_zoo3")
     algo = path.stem
-    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "--gym-packages",
-               "segway_gym", "-conf", str(path), "-n", "600", "-f", str(tmp_path), "--seed", "1",
-               "--log-interval", "-1", "--eval-freq", "300", "--eval-episodes", "2"]
-    if algo in ("sac", "td3"):
-        command += ["--hyperparams", "learning_starts:100"]
-    result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=240,
+    commands = []
+    for env_id in ENTRIES[path]:
+        argv = ["--algo", algo, "--env", env_id, "--gym-packages", "segway_gym", "-conf", str(path), "-n", "600",
+                "-f", str(tmp_path), "--seed", "1", "--log-interval", "-1", "--eval-freq", "300",
+                "--eval-episodes", "2"]
+        if algo in ("sac", "td3"):
+            argv += ["--hyperparams", "learning_starts:100"]
+        commands.append(argv)
+    result = subprocess.run([sys.executable, "-c", ZOO_TRAIN_EACH, json.dumps(commands)], capture_output=True,
+                            text=True, cwd=ROOT, timeout=120 + 60 * len(commands),
                             env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "SDL_VIDEODRIVER": "dummy"})
     assert result.returncode == 0, result.stderr[-3000:]
-    run = tmp_path / algo / f"{env_id}_1"
-    assert (run / f"{env_id}.zip").is_file()
-    assert (run / env_id / "config.yml").is_file()
+    for env_id in ENTRIES[path]:
+        run = tmp_path / algo / f"{env_id}_1"
+        assert (run / f"{env_id}.zip").is_file(), env_id
+        assert (run / env_id / "config.yml").is_file(), env_id
 
 
 # Gymnasium's checker warns about any wrapper at all; every other warning still fails.

@@ -199,7 +199,7 @@ def test_the_packaged_parallel_run_trains_resumes_after_kill_9_and_exports_equal
     from segway_gym.export import load_policy
     from segway_gym.rl.folder import RunFolder
     from segway_gym.rl.hyperparams import load_hyperparams
-    from tests.test_export import compile_c
+    from tests.rl.test_export import compile_c
 
     hp = load_hyperparams("ppo", env_id)
     rollout = hp["n_envs"] * hp["n_steps"]

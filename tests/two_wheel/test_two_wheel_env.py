@@ -348,7 +348,7 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     assert "got 'pid'" in error
     assert evaluate.main(["pretrained:Segway-v0/ppo", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
     assert "pretrained:Segway-v0/ppo was trained on Segway-v0, not SegwayTurn-v0" in capsys.readouterr().err
-    # The robustness suite serves the riding task too (tests/test_two_wheel_suite.py has the path's).
+    # The robustness suite serves the riding task too (tests/two_wheel/test_two_wheel_suite.py has the path's).
     assert evaluate.main(["lqr", "--env", "SegwayTurn-v0", "--suite", "robust", "--episodes", "1"]) == 0
     assert "| tyre mismatch 16 mm | 100% |" in capsys.readouterr().out
 
@@ -411,7 +411,7 @@ def test_two_action_exports_equal_predict_in_every_format(algo, tmp_path):
     from segway_gym.export import load_policy, write
     from segway_gym.rl.export import from_sb3
     from segway_gym.rl.sb3 import SegwaySB3VecEnv
-    from tests.test_export import compile_c
+    from tests.rl.test_export import compile_c
 
     torch.set_num_threads(1)
     venv = SegwaySB3VecEnv(num_envs=4, seed=0, env_id="SegwayPath-v0", **TWO_WHEEL_DEFAULTS["SegwayPath-v0"])

@@ -243,7 +243,7 @@ def test_every_export_carries_the_filter_and_equals_the_policy_over_whole_episod
     from segway_gym.export import ExportedPolicy, load_policy, write
     from segway_gym.rl.export import from_sb3
     from segway_gym.rl.sb3 import SegwaySB3VecEnv
-    from tests.test_recurrent import c_stepper
+    from tests.rl.test_recurrent import c_stepper
 
     network, policy = filtered_network(residual_scale=residual_scale)
     exported = from_sb3(network, observation_filter=policy.exported_filter(), env_id="SegwayRobust-v0",
