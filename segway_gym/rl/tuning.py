@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from segway_gym.errors import ConfigError
+from segway_gym.errors import ConfigError, RunError
 from segway_gym.rl import runs
 from segway_gym.rl.config import check_seed
 from segway_gym.rl.search_space import Dimension, centre, load_space, set_path
@@ -386,7 +386,7 @@ def work(study_spec: Study, worker: int = 0, say=print) -> str:
                 say(f"worker {worker}: trial {trial.number} stopped by a signal; queued again (run the same "
                     f"command to resume)")
                 return "interrupted"
-            except (ConfigError, ValueError, TypeError) as error:
+            except (ConfigError, RunError, ValueError, TypeError) as error:  # RunError: a full disk (an OSError)
                 trial.set_user_attr("error", str(error))
                 study.tell(trial, state=states.FAIL)
                 say(f"worker {worker}: trial {trial.number} failed: {error}")
