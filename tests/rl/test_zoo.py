@@ -1,5 +1,6 @@
 """The packaged hyperparameter files as RL Baselines3 Zoo configs: parsing, wrappers, and RL Zoo itself."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -201,6 +202,14 @@ def test_env_kwargs_of_a_file_are_the_runs_task(tmp_path):
     assert "env_kwargs" not in config["hyperparams"]
 
 
+def skip_without_rl_zoo() -> None:
+    """Skip where RL Zoo is not installed, without importing it here: its import replaces gymnasium's TimeLimit
+    with its own for the whole process (rl_zoo3.gym_patches), which truncates no episode that terminated on its
+    last step, so every later test in the worker would see another Gymnasium."""
+    if importlib.util.find_spec("rl_zoo3") is None:
+        pytest.skip("needs rl_zoo3 (pip install 'segway-gym[zoo]')")
+
+
 ENTRIES = {path: [env_id for env_id in yaml.safe_load(path.read_text()) if env_id not in SECTIONS]
            for path in ALL_FILES}
 """Every entry of every packaged hyperparameter file: {file: its env ids}."""
@@ -219,7 +228,7 @@ for argv in json.loads(sys.argv[1]):
 @pytest.mark.slow
 @pytest.mark.parametrize("path", ALL_FILES, ids=file_id)
 def test_unmodified_rl_zoo_trains_every_entry_of_every_packaged_file(path, tmp_path):
-    pytest.importorskip("rl_zoo3")
+    skip_without_rl_zoo()
     algo = path.stem
     commands = []
     for env_id in ENTRIES[path]:
@@ -282,7 +291,7 @@ def test_the_wrapped_training_env_pickles_and_deep_copies(algo):
 def test_rl_zoo_optimize_runs_to_its_report_on_a_file_of_plain_policies(tmp_path):
     # (On ppo.yml RL Zoo's own sampler draws ReLU, which the mirror actor refuses: docs/training.md says why
     # segway-gym tune searches the packaged search: space instead.)
-    pytest.importorskip("rl_zoo3")
+    skip_without_rl_zoo()
     command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "a2c", "--env", "Segway-v0", "--gym-packages",
                "segway_gym", "-conf", str(HYPERPARAMS_DIR / "a2c.yml"), "-optimize", "--n-trials", "2",
                "--n-timesteps", "1024", "--n-jobs", "1", "--sampler", "random", "--pruner", "none", "--seed", "0",

@@ -200,11 +200,13 @@ def test_observations_stay_in_the_space_and_info_has_the_same_keys(env_id):
 
 def test_the_riding_commands_change_and_the_observation_shows_the_next():
     env = gym.make("SegwayTurn-v0")
+    rider = two_wheel_control.two_wheel_baseline("lqr", {"goal": "ride"})  # rides the whole episode, up
     obs, info = env.reset(seed=0)
     assert (obs[4], obs[5]) == pytest.approx((info["speed_command"], info["yaw_rate_command"]))
     seen, shown = set(), (obs[4], obs[5])
     for _ in range(1000):
-        obs, _, _, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+        obs, _, terminated, truncated, info = env.step(rider(obs))
+        assert not terminated
         assert (info["speed_command"], info["yaw_rate_command"]) == pytest.approx(shown)  # scored as shown
         shown = (obs[4], obs[5])
         seen.add(shown)
@@ -750,3 +752,27 @@ def test_a_tyre_mismatch_is_drawn_per_episode_and_the_batch_is_each_machine(back
             assert single_terminated == terminated[i]
         going &= ~terminated  # the batch restarts an env that ended; the single env stops there
     assert going.all() and np.ptp(vec.state[:, 2]) > 1e-4  # LQR kept them up; their paths turned them apart
+
+
+def test_a_diverging_state_ends_the_episode_alike_in_the_env_and_the_batch():
+    """A state that has overflowed (here an infinite pitch rate, which only stepping on past an episode's end
+    reaches) makes math.sin raise: the single env steps it as numpy does instead. Both end the episode with
+    the worst reward, an observation inside the space and one warning, and the numpy batch gives the same
+    numbers."""
+    wild = (0.0, 0.0, 0.0, 0.1, 0.0, 0.0, np.inf)  # x, y, heading, pitch, speed, yaw rate, pitch rate
+    single = TwoWheelEnv()
+    single.reset(seed=0)
+    single._state = wild
+    action = np.array([0.3, -0.2], dtype=np.float32)
+    with pytest.warns(UserWarning, match="diverged"):
+        obs, reward, terminated, _, info = single.step(action)
+    assert terminated and reward == 0.0 and single.observation_space.contains(obs)
+    assert not np.all(np.isfinite(single.state)) and not np.isfinite(info["energy"])
+    batch = TwoWheelVectorEnv(1, backend="numpy")
+    batch.reset(seed=0)
+    batch._state[:, 0] = wild
+    with pytest.warns(UserWarning, match="diverged"):
+        batch_obs, batch_reward, batch_terminated, _, _ = batch.step(action[None])
+    assert batch_terminated[0] and batch_reward[0] == reward
+    np.testing.assert_array_equal(batch_obs[0], obs)
+    np.testing.assert_array_equal(batch.state[0], single.state)
