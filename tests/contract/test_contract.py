@@ -163,3 +163,31 @@ def test_the_batch_seeds_pickles_and_deep_copies(case):
         np.testing.assert_array_equal(clone.state, twin.state)
     again = family_of(env_id).batch_class()(3, backend=backend, **gym.spec(env_id).kwargs)
     np.testing.assert_array_equal(again.reset(seed=0)[0], obs)
+
+
+def compiled_variants() -> dict[str, int]:
+    """How many variants numba has compiled (or loaded) of each kernel of every family, in this process."""
+    import importlib
+
+    counts = {}
+    for family in FAMILIES:
+        module = importlib.import_module(family.batch.partition(":")[0].rpartition(".")[0] + ".kernels")
+        for name, kernel in vars(module).items():
+            if hasattr(kernel, "signatures") and hasattr(kernel, "py_func"):
+                counts[f"{family.name}.{name}"] = len(kernel.signatures)
+    return counts
+
+
+@pytest.mark.parametrize("env_id", segway_gym.ALL_ENV_IDS)
+def test_a_reset_a_step_and_an_autoreset_of_one_task_run_one_compiled_variant(env_id):
+    """Each variant costs numba 10-40 s to compile: what a reset, a step, an autoreset and a partial reset of
+    one task hand the kernels differs in values only (empty index arrays, flags, one array layout)."""
+    pytest.importorskip("numba")
+    envs = family_of(env_id).batch_class()(3, backend="numba", max_episode_steps=3, **gym.spec(env_id).kwargs)
+    before = compiled_variants()
+    envs.reset(seed=0)
+    for a in actions(envs.action_space, 8):  # through two autoresets
+        envs.step(a)
+    envs.reset(seed=1, options={"reset_mask": np.array([True, False, True])})
+    grown = {name: count - before[name] for name, count in compiled_variants().items() if count > before[name]}
+    assert all(count == 1 for count in grown.values()), grown

@@ -222,7 +222,7 @@ def test_env_i_of_a_batch_is_a_single_env_given_the_same_draws(backend, monkeypa
     n, steps = 5, 120
     batch = SegwayVectorEnv(n, backend=backend, max_episode_steps=10**6, **EVERYTHING)
     obs, _ = batch.reset(seed=0)
-    start, machine, bias = batch.state, batch._machine.copy(), batch._tilt_bias.copy()
+    start, machine, bias = batch.state, batch._machine_table.copy(), batch._tilt_bias.copy()
     push = tuple(a.copy() for a in batch._push)
     noise = {"torque": [], "obs": []}
     reschedules = {}  # step -> (envs whose push ended, their next pushes)

@@ -28,6 +28,33 @@ def warn_diverged() -> None:
                 "or a less extreme machine, may help")
 
 
+def on_floats(function, args: tuple, fast: tuple, slow: tuple):
+    """``function(*args, *fast)``: a single env's step function on Python floats, with ``math``'s strategies
+    ``fast``; where a diverged state overflows float arithmetic (``math.sin(inf)`` raises), the same function on
+    numpy scalars with numpy's strategies ``slow``, its warnings silenced, as the batch computes it, and its
+    numbers back as floats (in the tuples it returns)."""
+    try:
+        return function(*args, *fast)
+    except (ValueError, OverflowError):
+        with np.errstate(all="ignore"):
+            return _as_floats(function(*(_as_numpy(a) for a in args), *slow))
+
+
+def _as_numpy(value):
+    if isinstance(value, float):
+        return np.float64(value)
+    if type(value) is tuple and value and all(isinstance(v, float) for v in value):  # a state, not a machine
+        return tuple(np.float64(v) for v in value)
+    return value
+
+
+def _as_floats(value):
+    if isinstance(value, tuple):
+        return tuple(_as_floats(v) for v in value)
+    return float(value) if isinstance(value, (float, np.floating)) or (
+        isinstance(value, np.ndarray) and value.ndim == 0) else value
+
+
 def check_options(options, known: tuple[str, ...]) -> dict:
     """``reset``'s ``options``: None or a dict of the ``known`` keys only (an unknown one is a ValueError naming
     it, where it would otherwise be ignored)."""

@@ -5,28 +5,25 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.error import ResetNeeded
 
 from segway_gym.envs.core import commands
 from segway_gym.envs.core.actions import validate_single
+from segway_gym.envs.core.base import SimulatedEnv
 from segway_gym.envs.core.contract import (
     OBSERVATION_BOUND,
     PARAMS_INFO,
     check_options,
-    check_render_mode,
     in_bounds,
-    warn_diverged,
+    on_floats,
 )
-from segway_gym.envs.planar.step import actuate, held, lagged, outcome, step_info
+from segway_gym.envs.planar.step import COST, ENERGY, REWARD, actuate, held, lagged, outcome, step_info
 from segway_gym.envs.planar.task import SegwayTask, is_terminal
 from segway_gym.envs.registration import DEFAULT_ENV_ID
 from segway_gym.sim import disturbances, physics
-from segway_gym.sim.params import SegwayParams
 
 
-class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
+class SegwayEnv(SimulatedEnv):
     """
     ## Description
 
@@ -202,16 +199,11 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
       ``SegwayGoto-v0``.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    _task_class = SegwayTask
+    _default_id = DEFAULT_ENV_ID
 
     def __init__(self, render_mode: str | None = None, **task_kwargs: Any):
-        self.task = SegwayTask.from_kwargs(**task_kwargs)
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.task.dt))}
-        self.observation_space = self.task.observation_space()
-        self.action_space = self.task.action_space()
-
+        super().__init__(render_mode, task_kwargs)
         task = self.task
         # Cached for the hot path: locals beat attribute chains in step().
         self._nominal = task.nominal
@@ -220,7 +212,6 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._track_limit = task.track_limit
         self._dt = task.dt
         self._substeps = task.substeps
-        self._params = task.params  # the machine of the current episode
         self._segway = physics.model(self._params)  # its coefficients of eq. 1.28
         self._max_torque = self._params.max_torque
         self._reports_push = task.pushes.enabled
@@ -229,7 +220,6 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._command_kind = task.commands.kind
         self._max_command_change = task.commands.max_change(task.dt)
 
-        self._state: tuple[float, float, float, float] | None = None
         self._torque = 0.0  # the applied torque (N·m): the motor lag's state
         self._history = [0.0] * task.history_length  # the last actions, most recent first
         self._tilt_bias = 0.0
@@ -237,24 +227,6 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._force = 0.0  # this step's push
         self._schedule: tuple[np.ndarray, np.ndarray] | None = None  # the command's (starts, levels)
         self._reference = 0.0  # the command in force: m/s or m
-        self._elapsed_steps = 0
-        self._warned_divergence = False
-        self._renderer = None
-
-    # Read-only views -----------------------------------------------------------------
-    @property
-    def state(self) -> np.ndarray | None:
-        """float64 copy of the true ``[x, phi, x_dot, phi_dot]`` (None before the first reset)."""
-        return None if self._state is None else np.array(self._state, dtype=np.float64)
-
-    @property
-    def params(self) -> SegwayParams:
-        """The machine of the current episode (the nominal one unless ``param_ranges`` draws it)."""
-        return self._params
-
-    @property
-    def dt(self) -> float:
-        return self.task.dt
 
     def set_sensor(self, obs_noise=None, tilt_bias=None) -> None:
         """Change the sensor noise levels or the tilt bias range from the next step (noise) or episode
@@ -296,15 +268,12 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, info
 
     def step(self, action):
-        if self._state is None:
-            raise ResetNeeded("Call reset() before step().")
+        self._require_reset("step")
         a = validate_single(action)  # validates before anything changes
         if self._nominal:  # the sequence with every model off: the action's torque, applied at once
-            try:
-                x, phi, x_dot, phi_dot, torque = held(self._state, 0.0, a * self._max_torque, 0.0, self._dt,
-                                                      self._substeps, self._segway, math.sin, math.cos, 0.0)
-            except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
-                x, phi, x_dot, phi_dot, torque = self._diverged(a, 0.0, 0.0)
+            x, phi, x_dot, phi_dot, torque = on_floats(
+                held, (self._state, 0.0, a * self._max_torque, 0.0, self._dt, self._substeps, self._segway),
+                (math.sin, math.cos, 0.0), (np.sin, np.cos, 0.0))
         else:
             x, phi, x_dot, phi_dot, torque = self._disturbed_step(a)
         self._state = state = (x, phi, x_dot, phi_dot)
@@ -322,12 +291,11 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             obs = self._observation(terminated)
         info = self._info(earned, info_command)
-        if terminated and not self._warned_divergence and not math.isfinite(earned[7]):
-            self._warned_divergence = True
-            warn_diverged()
+        if terminated and not math.isfinite(earned[ENERGY]):
+            self._warn_diverged_once()
         if self.render_mode == "human":
             self.render()
-        return obs, earned[6], terminated, False, info
+        return obs, earned[REWARD], terminated, False, info
 
     # The disturbed machine ------------------------------------------------------------
     def _disturbed_step(self, a: float):
@@ -342,26 +310,13 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
         start, end, push = self._push
         self._force = force = disturbances.push_at(self._elapsed_steps, start, end, push)
         commanded = history[actuator.action_delay]
-        try:
-            moved = actuate(self._state, self._torque, commanded, self._max_torque, noise, actuator.torque_noise,
-                            force, actuator.motor_time_constant, self._dt, self._substeps, self._segway, self._move,
-                            math.sin, math.cos, min, max)
-        except (ValueError, OverflowError):
-            moved = self._diverged(commanded, noise, force)
+        moved = on_floats(actuate, (self._state, self._torque, commanded, self._max_torque, noise,
+                                    actuator.torque_noise, force, actuator.motor_time_constant, self._dt,
+                                    self._substeps, self._segway, self._move),
+                          (math.sin, math.cos, min, max), (np.sin, np.cos, np.minimum, np.maximum))
         if task.pushes.enabled and self._elapsed_steps + 1 == end:
             self._push = tuple(v[0].item() for v in task.pushes.schedule(rng, np.array([end]), self._dt))
         return moved
-
-    def _diverged(self, commanded: float, noise: float, force: float):
-        """The step of a state that overflowed float arithmetic (math.sin(inf)), computed as numpy (and the batch)
-        compute it: ``(x, phi, x_dot, phi_dot, torque)`` as floats."""
-        actuator = self.task.actuator
-        with np.errstate(all="ignore"):
-            moved = actuate(tuple(np.float64(v) for v in self._state), np.float64(self._torque), commanded,
-                            self._max_torque, noise, actuator.torque_noise, force, actuator.motor_time_constant,
-                            self._dt, self._substeps, self._segway, self._move, np.sin, np.cos, np.minimum,
-                            np.maximum)
-        return tuple(float(v) for v in moved)
 
     def _observation(self, terminated: bool) -> np.ndarray:
         """What the sensors read of the true state, then the last actions."""
@@ -383,52 +338,26 @@ class SegwayEnv(gym.Env[np.ndarray, np.ndarray]):
     def _outcome(self, state, a: float):
         """:func:`segway_gym.envs.planar.step.outcome` of ``state`` and the action ``a`` against this step's command."""
         x_ref, v_ref = commands.cost_references(self._command_kind, self._reference)
-        try:
-            return outcome(state, a, self._weights, x_ref, v_ref, self._segway, math.cos, min)
-        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: NaN energy, as numpy gives
-            with np.errstate(all="ignore"):
-                *earned, energy = outcome(state, a, self._weights, x_ref, v_ref, self._segway, np.cos, min)
-            return *earned, float(energy)
+        return on_floats(outcome, (state, a, self._weights, x_ref, v_ref, self._segway), (math.cos, min), (np.cos, min))
 
     @staticmethod
     def _terminal_observation(state) -> np.ndarray:
         return np.array([in_bounds(v, OBSERVATION_BOUND) for v in state], dtype=np.float32)
 
     def _info(self, earned, command: float) -> dict[str, float]:
-        info = step_info(earned, earned[5], self._torque, earned[7])
+        info = step_info(earned, earned[COST], self._torque, earned[ENERGY])
         if self._reports_push:
             info["push_force"] = self._force
         if self._schedule is not None:
             info["command"] = command
         return info
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                f'Pass render_mode="rgb_array" or "human" to gym.make("{self._env_id()}", ...).'
-            )
-            return None
-        if self._state is None:
-            raise ResetNeeded("Call reset() before render().")
-        if self._renderer is None:
-            from segway_gym.envs.planar.rendering import SegwayRenderer
+    def _new_renderer(self):
+        from segway_gym.envs.planar.rendering import SegwayRenderer
 
-            self._renderer = SegwayRenderer(self.task.params, self._track_limit, self.metadata["render_fps"],
-                                            caption=self._env_id())
-        self._renderer.draw(self._state, self._torque, self._elapsed_steps * self.task.dt, push_force=self._force,
-                            command=self._reference if self._schedule is not None else None,
-                            command_kind=self._command_kind)
-        if self.render_mode == "human":
-            self._renderer.show()
-            return None
-        return self._renderer.to_array()
+        return SegwayRenderer(self.task.params, self._track_limit, self.metadata["render_fps"], caption=self._env_id())
 
-    def _env_id(self) -> str:
-        """The id this env was made as (``gym.make`` sets its spec), for what it shows and says."""
-        return self.spec.id if self.spec is not None else DEFAULT_ENV_ID
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _draw(self, renderer) -> None:
+        renderer.draw(self._state, self._torque, self._elapsed_steps * self.task.dt, push_force=self._force,
+                      command=self._reference if self._schedule is not None else None,
+                      command_kind=self._command_kind)

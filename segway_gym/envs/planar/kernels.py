@@ -41,7 +41,7 @@ from segway_gym.envs.core.compiling import inlined
 from segway_gym.envs.planar import reward as reward_module
 from segway_gym.envs.planar import step as step_module
 from segway_gym.envs.planar import task
-from segway_gym.envs.planar.reward import COST_TERMS
+from segway_gym.envs.planar.step import ENERGY, REWARD
 from segway_gym.sim import disturbances, physics
 from segway_gym.sim.params import ParamsTuple
 
@@ -62,7 +62,6 @@ outcome = _step["outcome"]
 in_bounds = compiling.in_bounds
 
 OBSERVATION_BOUND = compiling.OBSERVATION_BOUND
-TERMS = len(COST_TERMS)
 
 SOURCES_DIGEST = compiling.sources_digest(reward_module, task, step_module)
 """A digest of the modules the kernels compile in; part of their cache key (see above)."""
@@ -207,10 +206,10 @@ def _kernels(digest: str):
             x_ref = position_reference[i] if position_reference is not None else 0.0
             v_ref = velocity_reference[i] if velocity_reference is not None else 0.0
             earned = outcome(s, action[i], weights, x_ref, v_ref, segway_i, cos, min)
-            for k in range(TERMS + 1):  # the terms and their sum
+            for k in range(REWARD):  # the terms and their sum
                 terms[k, i] = earned[k]
-            reward[i] = earned[TERMS + 1]
-            energy[i] = earned[TERMS + 2]
+            reward[i] = earned[REWARD]
+            energy[i] = earned[ENERGY]
             done = task.is_terminal(s[0], s[1], tilt_limit, track_limit)
             if not math.isfinite(energy[i]):  # finite exactly when the state is
                 diverged += 1

@@ -20,17 +20,15 @@ arrays alike; ``minimum`` is ``min`` for floats and ``numpy.minimum`` for arrays
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from typing import NamedTuple
 
-from segway_gym.sim.validation import non_negative, positive
+from segway_gym.envs.core.reward import Weights, tuple_of
 
 COST_TERMS = ("cost_tilt", "cost_tilt_rate", "cost_position", "cost_velocity", "cost_torque")
 
 
 @dataclass(frozen=True, slots=True)
-class RewardWeights:
+class RewardWeights(Weights):
     """Weights of the reward. All are non-negative; ``max_cost`` must be positive."""
 
     alive_bonus: float = 1.0
@@ -48,20 +46,9 @@ class RewardWeights:
     max_cost: float = 1.0
     """Cap on the per-step cost, which bounds the reward from below."""
 
-    def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            check = positive if field.name == "max_cost" else non_negative
-            object.__setattr__(self, field.name, check(field.name, getattr(self, field.name)))
-
-    def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    def as_tuple(self) -> WeightsTuple:
-        """The weights as a plain named tuple (what numba compiles attribute access on)."""
-        return WeightsTuple(*dataclasses.astuple(self))
 
 
-WeightsTuple = NamedTuple("WeightsTuple", [(f.name, float) for f in dataclasses.fields(RewardWeights)])
+WeightsTuple = tuple_of(RewardWeights, "WeightsTuple")
 
 
 def cost_terms(state, action, weights, position_reference=0.0, velocity_reference=0.0):

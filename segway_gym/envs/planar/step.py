@@ -41,6 +41,10 @@ from segway_gym.envs.planar.reward import COST_TERMS, cost_terms, total_cost
 from segway_gym.sim.disturbances import motor_command
 from segway_gym.sim.physics import integrate, integrate_lagged, mechanical_energy
 
+COST, REWARD, ENERGY = len(COST_TERMS), len(COST_TERMS) + 1, len(COST_TERMS) + 2
+"""Where :func:`outcome`'s cost, reward and energy stand in the flat tuple it returns, after the terms in the
+order of ``COST_TERMS``: flat for numba, and read by these names outside the compiled loops."""
+
 _TILT, _TILT_RATE, _POSITION, _VELOCITY, _TORQUE = COST_TERMS
 
 

@@ -8,29 +8,24 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-from gymnasium.error import ResetNeeded
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
 
 from segway_gym.envs.core import commands
 from segway_gym.envs.core.actions import validate_batch
-from segway_gym.envs.core.backends import compute_backend, kernels
+from segway_gym.envs.core.backends import kernels
+from segway_gym.envs.core.base import SimulatedBatch
 from segway_gym.envs.core.contract import (
     MAX_EPISODE_STEPS,
     OBSERVATION_BOUND,
     PARAMS_INFO,
     batch_reset_mask,
     check_options,
-    check_render_mode,
     in_bounds,
-    warn_diverged,
 )
 from segway_gym.envs.planar.reward import COST_TERMS
 from segway_gym.envs.planar.step import actuate, held, lagged, outcome, step_info
 from segway_gym.envs.planar.task import SegwayTask, is_terminal
 from segway_gym.sim import disturbances, physics
 from segway_gym.sim.params import PARAM_FIELDS, ParamsTuple
-from segway_gym.sim.validation import integer
 
 
 def _kernels():
@@ -41,7 +36,7 @@ _NO_RESTART = (np.empty(0, dtype=np.int64), np.empty((4, 0)))
 """The compiled step's ``restart`` and ``starts`` when no env restarts."""
 
 
-class SegwayVectorEnv(VectorEnv):
+class SegwayVectorEnv(SimulatedBatch):
     """``num_envs`` independent Segway environments in one numpy batch.
 
     Each env is the MDP of :class:`~segway_gym.envs.SegwayEnv`, built from the
@@ -91,28 +86,17 @@ class SegwayVectorEnv(VectorEnv):
     ([0.5, 0.5, 0.5], [0.0, 0.0, 0.0])
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    _task_class = SegwayTask
+    _machine_fields = PARAM_FIELDS
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
                  render_mode: str | None = None, backend: str = "auto", num_threads: int | str = "auto",
                  **task_kwargs: Any):
-        self.num_envs = integer("num_envs", num_envs)
-        self.max_episode_steps = integer("max_episode_steps", max_episode_steps)
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self.task = SegwayTask.from_kwargs(**task_kwargs)
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.task.dt))}
-
-        self.single_observation_space = self.task.observation_space()
-        self.single_action_space = self.task.action_space()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.backend, self._threads = compute_backend(backend, num_threads, self.num_envs)
+        super().__init__(num_envs, max_episode_steps, render_mode, backend, num_threads, task_kwargs)
         # A diverging state overflows quietly in numba; numpy's warnings are silenced to match, and the
         # divergence warning says it once.
         self._quiet = partial(np.errstate, over="ignore", invalid="ignore") if self.backend == "numpy" else nullcontext
         self._weights_tuple = self.task.weights.as_tuple()
-        self._machine_rows = self.task.machine.rows
         self._nominal_machine = (physics.model(self.task.params), self.task.params.max_torque)
         # Whether the numba kernel writes the torque: only where it is more than command × max_torque.
         actuator = self.task.actuator
@@ -121,10 +105,8 @@ class SegwayVectorEnv(VectorEnv):
         self._move = lagged if actuator.motor_time_constant > 0 else held
 
         n, task = self.num_envs, self.task
-        self._state: np.ndarray | None = None  # (4, num_envs): rows x, phi, x_dot, phi_dot
         self._torque = np.zeros(n)  # the applied torque (N·m): the motor lag's state
         self._history = np.zeros((task.history_length, n))  # the last actions, most recent first
-        self._machine = task.machine_array(n)  # (8, n): each env's machine, rows in SegwayParams' field order
         self._tilt_bias = np.zeros(n)
         self._push = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n))  # start, end, force
         self._force = np.zeros(n)  # this step's push on each env (N)
@@ -132,36 +114,12 @@ class SegwayVectorEnv(VectorEnv):
         self._one_column = np.zeros(1, dtype=np.int64)
         self._noisy_components = np.array(task.sensor.noisy_components, dtype=np.int64)
         self._obs_noise = np.zeros((n, 4))
-        self._steps = np.zeros(n, dtype=np.int64)
         segments = task.commands.segments if task.commands.enabled else 1
         # The command schedules (starts, levels), (segments, n); the reference each env's observation shows,
         # and the one its step is scored against (the command in force during the step).
         self._schedule = (np.zeros((segments, n), dtype=np.int64), np.zeros((segments, n)))
         self._reference = np.zeros(n)
         self._scored_reference = np.zeros(n)
-        self._prev_done = np.zeros(n, dtype=bool)
-        self._warned_divergence = False
-        self._renderer = None
-
-    @property
-    def state(self) -> np.ndarray | None:
-        """float64 copy of the true states, shape (num_envs, 4)."""
-        return None if self._state is None else self._state.T.copy()
-
-    @property
-    def params(self):
-        """The nominal machine (each env's own machine is in ``machines``)."""
-        return self.task.params
-
-    @property
-    def machines(self) -> dict[str, np.ndarray]:
-        """Each env's machine of its current episode: {field: array (num_envs,)} (copies)."""
-        # Row by row: small copies reuse heap memory, where one (8, N) block would be fresh pages every step.
-        return {name: row.copy() for name, row in zip(PARAM_FIELDS, self._machine, strict=True)}
-
-    @property
-    def dt(self) -> float:
-        return self.task.dt
 
     def set_sensor(self, obs_noise=None, tilt_bias=None) -> None:
         """Change the sensor noise levels or the tilt bias range from the next step (noise) or episode
@@ -169,10 +127,7 @@ class SegwayVectorEnv(VectorEnv):
         self.task = self.task.with_sensor(obs_noise, tilt_bias)
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
-        if isinstance(seed, (list, tuple)):
-            # Gymnasium's vector API allows one seed per env; the batch has one generator.
-            seed = seed[0]
-        super().reset(seed=seed)
+        self._seed(seed)
         options = check_options(options, ("state", "reset_mask"))
         mask, partial = batch_reset_mask(options, self.num_envs, self._state is not None)
         start = None
@@ -193,7 +148,7 @@ class SegwayVectorEnv(VectorEnv):
         :meth:`_restart` (or the numba step kernel, which does the same after its physics pass)."""
         episodes = self.task.sample_episodes(self.np_random, len(index), start)
         if episodes.machine is not None:
-            self._machine[np.ix_(self._machine_rows, index)] = episodes.machine
+            self._machine_table[np.ix_(self._machine_rows, index)] = episodes.machine
         if episodes.tilt_bias is not None:
             self._tilt_bias[index] = episodes.tilt_bias
         if episodes.push is not None:
@@ -215,8 +170,7 @@ class SegwayVectorEnv(VectorEnv):
         self._force[index] = 0.0
 
     def step(self, actions):
-        if self._state is None:
-            raise ResetNeeded("Call reset() before step().")
+        self._require_reset("step")
         a = validate_batch(actions, self.num_envs)
         task, rng = self.task, self.np_random
         # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
@@ -282,7 +236,7 @@ class SegwayVectorEnv(VectorEnv):
         """(physics.Model, max_torque) of every env for the numpy backend: arrays with machine randomisation."""
         if not self.task.machine.enabled:
             return self._nominal_machine
-        params = ParamsTuple(*self._machine)
+        params = ParamsTuple(*self._machine_table)
         return physics.model(params), params.max_torque
 
     def _physics_arguments(self, a: np.ndarray, advance: bool) -> tuple:
@@ -292,7 +246,7 @@ class SegwayVectorEnv(VectorEnv):
         actuator, pushes = task.actuator, task.pushes.enabled
         return (self._state, a, *self._nominal_machine, advance, task.dt, task.substeps,
                 self._torque if self._torque_in_kernel else None,
-                self._machine if task.machine.enabled else None,
+                self._machine_table if task.machine.enabled else None,
                 self._history if task.history_length > 1 or task.observe_actions else None, actuator.action_delay,
                 self._torque_noise[:, 0] if actuator.torque_noise > 0 else None, actuator.torque_noise,
                 self._push if pushes else None, self._steps, self._force if pushes else None,
@@ -372,9 +326,8 @@ class SegwayVectorEnv(VectorEnv):
                 obs[:, 4] = self._reference
             obs[:, 4 + task.command_columns:] = self._history[:task.observe_actions].T
             diverged = not np.isfinite(energy.sum())  # finite exactly when the states are (or it overflows)
-        if not self._warned_divergence and diverged:
-            self._warned_divergence = True
-            warn_diverged()
+        if diverged:
+            self._warn_diverged_once()
         info = step_info(terms, cost, self._torque.copy(), energy)
         if task.pushes.enabled:
             info["push_force"] = self._force.copy()
@@ -386,30 +339,13 @@ class SegwayVectorEnv(VectorEnv):
             info[f"_{PARAMS_INFO}"] = new_episodes.copy()
         return obs, reward, terminated, info
 
-    def render(self):
-        """An rgb_array frame: the env itself for num_envs == 1, else a grid of the first (up to 16)."""
-        if self.render_mode is None:
-            return None
-        if self._state is None:
-            raise ResetNeeded("Call reset() before render().")
-        from segway_gym.envs.core.drawing import tile
+    def _new_renderer(self, alone: bool):
         from segway_gym.envs.planar.rendering import SegwayRenderer
 
-        shown = min(self.num_envs, 16)
-        if self._renderer is None:
-            size = (600, 400) if shown == 1 else (300, 200)
-            self._renderer = SegwayRenderer(self.task.params, self.task.track_limit,
-                                            self.metadata["render_fps"], *size)
+        return SegwayRenderer(self.task.params, self.task.track_limit, self.metadata["render_fps"],
+                              *((600, 400) if alone else (300, 200)))
 
-        def frame(i: int) -> np.ndarray:
-            self._renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt,
-                                push_force=self._force[i], command=self._reference[i] if self.task.commands.enabled
-                                else None, command_kind=self.task.commands.kind)
-            return self._renderer.to_array()
-
-        return tile(frame, shown)
-
-    def close_extras(self, **kwargs):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _draw_env(self, renderer, i: int) -> None:
+        renderer.draw(self._state[:, i], self._torque[i], self._steps[i] * self.task.dt, push_force=self._force[i],
+                      command=self._reference[i] if self.task.commands.enabled else None,
+                      command_kind=self.task.commands.kind)

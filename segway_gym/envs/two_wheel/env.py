@@ -6,27 +6,24 @@ import math
 from collections import deque
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.error import ResetNeeded
 
 from segway_gym.envs.core import commands
 from segway_gym.envs.core.actions import validate_vector
 from segway_gym.envs.core.backends import kernels
+from segway_gym.envs.core.base import SimulatedEnv
 from segway_gym.envs.core.contract import (
     OBSERVATION_BOUND,
     PARAMS_INFO,
     check_options,
-    check_render_mode,
     in_bounds,
-    warn_diverged,
+    on_floats,
 )
 from segway_gym.envs.two_wheel import paths
-from segway_gym.envs.two_wheel.step import actuate, outcome, sense, step_info
+from segway_gym.envs.two_wheel.step import ENERGY, REWARD, actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel.task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
 from segway_gym.sim.disturbances import push_at
-from segway_gym.sim.two_wheel import TwoWheelParams
 
 TRAIL_LENGTH = 2000
 """Floor positions the rendering keeps of the machine's trail (20 s at the default dt)."""
@@ -51,7 +48,7 @@ def _machine_columns(machine: two_wheel.TwoWheelModel, max_torque: float) -> np.
     return _kernels().model_column(machine, max_torque)[:, None]
 
 
-class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
+class TwoWheelEnv(SimulatedEnv):
     """
     ## Description
 
@@ -244,23 +241,18 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
       SegwayPathRobust-v0's, are unchanged.)
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    _task_class = TwoWheelTask
+    _default_id = "SegwayTurn-v0"
 
     def __init__(self, render_mode: str | None = None, backend: str = "python", **task_kwargs: Any):
-        self.task = task = TwoWheelTask.from_kwargs(**task_kwargs)
-        check_render_mode(render_mode, self.metadata["render_modes"])
+        super().__init__(render_mode, task_kwargs)
+        task = self.task
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.backend = backend
         self._kernel = _step_kernel() if backend == "numba" else None
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
-        self.observation_space = task.observation_space()
-        self.action_space = task.action_space()
-        self._params = task.params  # the episode's machine
         self._machine = two_wheel.model(task.params)
         self._riding = task.goal == "ride"
-        self._state: tuple[float, ...] | None = None
         self._torques = (0.0, 0.0)  # the applied torques (N·m): the lagging motors' state
         self._push = (0, 0, 0.0, 0.0)  # the current or next push: start step, end step, force x, y (N)
         self._force = (0.0, 0.0)  # this step's push (N, floor axes)
@@ -277,10 +269,7 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         self._lookahead_steps = tuple(task.path.lookahead_steps.tolist())
         self._noisy_components = task.noisy_components  # a property of the task that computes them
         self._progress = 0.0
-        self._elapsed_steps = 0
-        self._warned_divergence = False
         self._trail: deque = deque(maxlen=TRAIL_LENGTH)
-        self._renderer = None
         self._pushes_on = task.pushes.enabled
         self._limits = (task.tilt_limit, task.path_limit)  # path_limit is a property that works it out
         if self._kernel is not None:  # what the compiled step reads: arrays and plain tuples unbox fastest
@@ -304,23 +293,9 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # Read-only views -----------------------------------------------------------------
     @property
-    def state(self) -> np.ndarray | None:
-        """float64 copy of the true ``[x, y, heading, pitch, speed, yaw_rate, pitch_rate]``."""
-        return None if self._state is None else np.array(self._state, dtype=np.float64)
-
-    @property
-    def params(self) -> TwoWheelParams:
-        """The machine of the current episode (the nominal one unless ``param_ranges`` draws it)."""
-        return self._params
-
-    @property
     def path(self) -> np.ndarray | None:
         """The episode's path (points, 3): x, y (m) and heading (rad) every ``path_spacing`` m; None riding."""
         return None if self._path is None else self._path.copy()
-
-    @property
-    def dt(self) -> float:
-        return self.task.dt
 
     # Gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -373,8 +348,7 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, info
 
     def step(self, action):
-        if self._state is None:
-            raise ResetNeeded("Call reset() before step().")
+        self._require_reset("step")
         left_action, right_action = validate_vector(action, 2)  # validates before anything changes
         task = self.task
         # The push of this step, then the step's draws (the next push's among them where this one ends).
@@ -410,14 +384,13 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         self._elapsed_steps += 1
         obs = self._observation(errors, extra, terminated, draws) if self._kernel is None else self._obs.copy()
         info = self._info(earned, scored)
-        if terminated and not self._warned_divergence and not math.isfinite(earned[9]):
-            self._warned_divergence = True
-            warn_diverged()
+        if terminated and not math.isfinite(earned[ENERGY]):
+            self._warn_diverged_once()
         if self.render_mode is not None:
             self._trail.append(state[:2])
             if self.render_mode == "human":
                 self.render()
-        return obs, earned[8], terminated, False, info
+        return obs, earned[REWARD], terminated, False, info
 
     def _standard_normals(self) -> np.ndarray:
         """A step's standard normal draws where no push is drawn among them: each wheel's torque noise (where it
@@ -444,20 +417,11 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         task = self.task
         moving = (self._torques[0], self._torques[1], left_command, right_command, max_torque, *noise,
                   task.torque_noise, *force, task.motor_time_constant, task.dt, task.substeps, self._machine)
-        try:
-            state, left, right = actuate(self._state, *moving, math.sin, math.cos, min, max)
-        except (ValueError, OverflowError):  # math.sin(inf): diverged; go on as numpy (and the batch) do
-            with np.errstate(all="ignore"):
-                state, left, right = actuate(tuple(np.float64(v) for v in self._state), *moving, np.sin, np.cos,
-                                             min, max)
-            state, left, right = tuple(float(v) for v in state), float(left), float(right)
+        state, left, right = on_floats(actuate, (self._state, *moving), (math.sin, math.cos, min, max),
+                                       (np.sin, np.cos, min, max))
         errors, extra = self._errors(state, scored)
-        try:
-            earned = outcome(state, *errors, left_action, right_action, task.weights, self._machine, math.cos, min)
-        except (ValueError, OverflowError):  # math.cos(inf) of a diverged state: NaN energy, as numpy gives
-            with np.errstate(all="ignore"):
-                earned = tuple(float(v) for v in outcome(state, *errors, left_action, right_action, task.weights,
-                                                         self._machine, np.cos, min))
+        earned = on_floats(outcome, (state, *errors, left_action, right_action, task.weights, self._machine),
+                           (math.cos, min), (np.cos, min))
         return state, left, right, errors, extra, earned
 
     # The task ------------------------------------------------------------------------
@@ -516,31 +480,14 @@ class TwoWheelEnv(gym.Env[np.ndarray, np.ndarray]):
         return info
 
     # Rendering -----------------------------------------------------------------------
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                f'Pass render_mode="rgb_array" or "human" to gym.make("{self._env_id()}", ...).'
-            )
-            return None
-        if self._state is None:
-            raise ResetNeeded("Call reset() before render().")
-        if self._renderer is None:
-            from segway_gym.envs.two_wheel.rendering import TwoWheelRenderer
+    def _new_renderer(self):
+        from segway_gym.envs.two_wheel.rendering import TwoWheelRenderer
 
-            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], caption=self._env_id())
-        self._renderer.draw(self._state, self._torques, self._elapsed_steps * self.task.dt, trail=self._trail,
-                            path=self._path,
-                            commands=self._references if self._riding else None, push=self._force)
-        if self.render_mode == "human":
-            self._renderer.show()
-            return None
-        return self._renderer.to_array()
+        return TwoWheelRenderer(self.task.params, self.metadata["render_fps"], caption=self._env_id())
+
+    def _draw(self, renderer) -> None:
+        renderer.draw(self._state, self._torques, self._elapsed_steps * self.task.dt, trail=self._trail,
+                      path=self._path, commands=self._references if self._riding else None, push=self._force)
 
     def _env_id(self) -> str:
         return self.spec.id if self.spec is not None else ("SegwayTurn-v0" if self._riding else "SegwayPath-v0")
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

@@ -55,6 +55,7 @@ from segway_gym.envs.core.contract import OBSERVATION_BOUND
 from segway_gym.envs.two_wheel import paths
 from segway_gym.envs.two_wheel import step as two_wheel_step
 from segway_gym.envs.two_wheel import task as two_wheel_task
+from segway_gym.envs.two_wheel.step import ENERGY, REWARD
 from segway_gym.sim import physics, two_wheel
 
 for _function in (two_wheel.planar_fields, two_wheel.model):
@@ -310,10 +311,10 @@ def _kernel(digest: str):
                 speed_error, yaw_rate_error = s[4] - path_speed, 0.0
             earned = outcome(s, speed_error, yaw_rate_error, cross_track, heading_error, actions[0, i],
                              actions[1, i], weights, machine, cos, min)
-            for k in range(8):  # the terms and the cost
+            for k in range(REWARD):  # the terms and the cost
                 terms[k, i] = earned[k]
-            reward[i] = earned[8]
-            energy[i] = earned[9]
+            reward[i] = earned[REWARD]
+            energy[i] = earned[ENERGY]
             done = is_terminal(s[3], cross_track, tilt_limit, path_limit)
             terminated[i] = done
             if write_torques:

@@ -38,6 +38,10 @@ from segway_gym.envs.two_wheel.task import COST_TERMS, cost_terms
 from segway_gym.sim import two_wheel
 from segway_gym.sim.disturbances import motor_command
 
+COST, REWARD, ENERGY = len(COST_TERMS), len(COST_TERMS) + 1, len(COST_TERMS) + 2
+"""Where :func:`outcome`'s cost, reward and energy stand in the flat tuple it returns, after the terms in the
+order of ``COST_TERMS``: flat for numba, and read by these names outside the compiled loops."""
+
 
 def actuate(state, left_torque, right_torque, left_command, right_command, max_torque, left_noise, right_noise,
             torque_noise, push_x, push_y, time_constant, dt, substeps, machine, sin, cos, minimum, maximum):
@@ -84,7 +88,7 @@ def step_info(earned, left_torque, right_torque, push=None) -> dict:
     torque (N·m) and the mechanical ``energy`` (J), from :func:`outcome`'s tuple ``earned``; with pushes on, the
     step's ``push_force_x`` and ``push_force_y`` (N, floor axes) from ``push``. Floats for one env, arrays for a
     batch."""
-    info = dict(zip(INFO_KEYS, (*earned[:8], left_torque, right_torque, earned[9]), strict=True))
+    info = dict(zip(INFO_KEYS, (*earned[:REWARD], left_torque, right_torque, earned[ENERGY]), strict=True))
     if push is not None:
         info["push_force_x"], info["push_force_y"] = push
     return info

@@ -14,13 +14,13 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
 
 import numpy as np
 from gymnasium import spaces
 
 from segway_gym.envs.core.commands import CommandModel
 from segway_gym.envs.core.contract import MAX_EPISODE_STEPS, MAX_START_RATE, OBSERVATION_BOUND
+from segway_gym.envs.core.reward import Weights, tuple_of
 from segway_gym.envs.two_wheel.paths import PathModel
 from segway_gym.sim.disturbances import ActuatorModel, PushModel, SensorModel
 from segway_gym.sim.params import as_params
@@ -39,7 +39,7 @@ SENSOR_NAMES = ("pitch", "pitch_rate", "speed", "yaw_rate")
 
 
 @dataclass(frozen=True, slots=True)
-class TwoWheelWeights:
+class TwoWheelWeights(Weights):
     """Weights of the two-wheeled tasks' reward (all non-negative; ``max_cost`` positive)."""
 
     alive_bonus: float = 1.0
@@ -61,22 +61,10 @@ class TwoWheelWeights:
     max_cost: float = 1.0
     """Cap on the per-step cost, which bounds the reward from below."""
 
-    def __post_init__(self) -> None:
-        for name in TWO_WHEEL_WEIGHT_FIELDS:
-            check = positive if name == "max_cost" else non_negative
-            object.__setattr__(self, name, check(name, getattr(self, name)))
-
-    def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    def as_tuple(self) -> TwoWheelWeightsTuple:
-        """The weights as a plain named tuple (what numba compiles attribute access on)."""
-        return TwoWheelWeightsTuple(*dataclasses.astuple(self))
 
 
-TWO_WHEEL_WEIGHT_FIELDS = ("alive_bonus", "tilt_weight", "tilt_rate_weight", "speed_weight", "yaw_rate_weight",
-                           "cross_track_weight", "heading_weight", "torque_weight", "max_cost")
-TwoWheelWeightsTuple = NamedTuple("TwoWheelWeightsTuple", [(name, float) for name in TWO_WHEEL_WEIGHT_FIELDS])
+TwoWheelWeightsTuple = tuple_of(TwoWheelWeights, "TwoWheelWeightsTuple")
+TWO_WHEEL_WEIGHT_FIELDS = TwoWheelWeightsTuple._fields
 
 
 def cost_terms(pitch, pitch_rate, speed_error, yaw_rate_error, cross_track, heading_error, left_action,

@@ -6,30 +6,25 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium.error import ResetNeeded
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
 
 from segway_gym.envs.core import commands
 from segway_gym.envs.core.actions import validate_batch
-from segway_gym.envs.core.backends import compute_backend, kernels
+from segway_gym.envs.core.backends import kernels
+from segway_gym.envs.core.base import RENDERED_ENVS, SimulatedBatch
 from segway_gym.envs.core.contract import (
     MAX_EPISODE_STEPS,
     OBSERVATION_BOUND,
     PARAMS_INFO,
     batch_reset_mask,
     check_options,
-    check_render_mode,
     in_bounds,
-    warn_diverged,
 )
 from segway_gym.envs.two_wheel import paths
-from segway_gym.envs.two_wheel.step import actuate, outcome, sense, step_info
+from segway_gym.envs.two_wheel.step import ENERGY, REWARD, actuate, outcome, sense, step_info
 from segway_gym.envs.two_wheel.task import TwoWheelTask, is_terminal
 from segway_gym.sim import two_wheel
 from segway_gym.sim.disturbances import push_at
 from segway_gym.sim.two_wheel import TWO_WHEEL_FIELDS, TwoWheelParamsTuple
-from segway_gym.sim.validation import integer
 
 
 def _kernels():
@@ -42,7 +37,7 @@ _NO_RESTART = np.empty(0, dtype=np.int64)
 _NO_PATHS = np.empty((0, 0))
 
 
-class TwoWheelVectorEnv(VectorEnv):
+class TwoWheelVectorEnv(SimulatedBatch):
     """A batch of :class:`~segway_gym.envs.TwoWheelEnv` in numpy arrays, as ``gym.make_vec`` builds it.
 
     The same task, spaces, draws and step sequence as the single env
@@ -75,34 +70,23 @@ class TwoWheelVectorEnv(VectorEnv):
     [0.0, 0.0, 0.0]
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    _task_class = TwoWheelTask
+    _machine_fields = TWO_WHEEL_FIELDS
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
                  render_mode: str | None = None, backend: str = "auto", num_threads: int | str = "auto",
                  **task_kwargs: Any):
-        self.num_envs = integer("num_envs", num_envs)
-        self.max_episode_steps = integer("max_episode_steps", max_episode_steps)
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self.task = task = TwoWheelTask.from_kwargs(**task_kwargs)
-        self.backend, self._threads = compute_backend(backend, num_threads, self.num_envs)
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
-        self.single_observation_space = task.observation_space()
-        self.single_action_space = task.action_space()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        super().__init__(num_envs, max_episode_steps, render_mode, backend, num_threads, task_kwargs)
+        task = self.task
         self._riding = task.goal == "ride"
         n = self.num_envs
-        self._machines = task.machine_array(n)  # (len(TWO_WHEEL_FIELDS), n): each env's machine of its episode
-        self._machine_rows = task.machine.rows
-        self._nominal = TwoWheelParamsTuple(*(float(v) for v in self._machines[:, 0]))  # the kernels' shared one
+        self._nominal = TwoWheelParamsTuple(*(float(v) for v in self._machine_table[:, 0]))  # the kernels' shared one
         # The kernels' drawn machines: each env's model coefficients (kernels.model_columns).
-        self._models = (_kernels().model_columns(self._machines) if self._threads is not None and task.machine.enabled
-                        else None)
+        compiled_machines = self._threads is not None and task.machine.enabled
+        self._models = _kernels().model_columns(self._machine_table) if compiled_machines else None
         self._weights = task.weights.as_tuple()
         self._machine = two_wheel.model(task.params)  # arrays per env once param_ranges draws the machines
         self._max_torque = task.params.max_torque
-        self._state: np.ndarray | None = None  # (7, n)
         self._torques = np.zeros((2, n))  # the applied torques (N·m): the lagging motors' state
         self._push = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n))
         self._force = np.zeros((2, n))  # this step's push on each env (N, floor axes)
@@ -112,7 +96,6 @@ class TwoWheelVectorEnv(VectorEnv):
         # and rows of (n, 2) would interleave the two wheels, which kept the robust mechanics loop 4x slower.
         self._torque_noise = np.zeros((2, n))
         self._sensor_noise = np.zeros((4, n))
-        self._steps = np.zeros(n, dtype=np.int64)
         if self._riding:
             segments = task.commands[0].segments, task.commands[1].segments
             self._schedules = tuple((np.zeros((k, n), dtype=np.int64), np.zeros((k, n))) for k in segments)
@@ -128,39 +111,15 @@ class TwoWheelVectorEnv(VectorEnv):
         self._ahead = np.zeros((n, 2 * len(task.path.lookahead)))  # the compiled pass's lookahead points
         self._new_paths = None  # (envs, uniforms) of the paths the compiled pass builds next
         self._lookahead_steps = task.path.lookahead_steps
-        self._prev_done = np.zeros(n, dtype=bool)
-        self._warned_divergence = False
-        self._renderer = None
-        self._trails: list[list] = [[] for _ in range(min(n, 16))]
-
-    @property
-    def state(self) -> np.ndarray | None:
-        """float64 copy of the true states, shape (num_envs, 7)."""
-        return None if self._state is None else self._state.T.copy()
-
-    @property
-    def params(self):
-        """The nominal machine (each env's own machine is in ``machines``)."""
-        return self.task.params
-
-    @property
-    def machines(self) -> dict[str, np.ndarray]:
-        """Each env's machine of its current episode: {field: array (num_envs,)} (copies)."""
-        return {name: row.copy() for name, row in zip(TWO_WHEEL_FIELDS, self._machines, strict=True)}
+        self._trails: list[list] = [[] for _ in range(min(n, RENDERED_ENVS))]
 
     @property
     def paths(self) -> np.ndarray | None:
         """Each env's path of its episode (num_envs, points, 3): x, y (m), heading (rad); None riding."""
         return None if self._path is None else self._path.copy()
 
-    @property
-    def dt(self) -> float:
-        return self.task.dt
-
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
-        if isinstance(seed, (list, tuple)):  # Gymnasium allows a seed per env; the batch has one generator
-            seed = seed[0]
-        super().reset(seed=seed)
+        self._seed(seed)
         options = check_options(options, ("state", "reset_mask"))
         mask, _ = batch_reset_mask(options, self.num_envs, self._state is not None)
         start = None
@@ -189,12 +148,12 @@ class TwoWheelVectorEnv(VectorEnv):
         if episodes.tilt_bias is not None:
             self._tilt_bias[index] = episodes.tilt_bias
         if episodes.machine is not None:
-            self._machines[np.ix_(self._machine_rows, index)] = episodes.machine
+            self._machine_table[np.ix_(self._machine_rows, index)] = episodes.machine
             if compiled:  # each env's model coefficients, once per episode
-                self._models[:, index] = _kernels().model_columns(self._machines[:, index])
+                self._models[:, index] = _kernels().model_columns(self._machine_table[:, index])
             else:
-                self._machine = two_wheel.model(TwoWheelParamsTuple(*self._machines))
-            self._max_torque = self._machines[TWO_WHEEL_FIELDS.index("max_torque")]
+                self._machine = two_wheel.model(TwoWheelParamsTuple(*self._machine_table))
+            self._max_torque = self._machine_table[TWO_WHEEL_FIELDS.index("max_torque")]
         if episodes.push is not None:
             for array, values in zip(self._push, episodes.push, strict=True):
                 array[index] = values
@@ -217,8 +176,7 @@ class TwoWheelVectorEnv(VectorEnv):
             self._trails[i] = []
 
     def step(self, actions):
-        if self._state is None:
-            raise ResetNeeded("Call reset() before step().")
+        self._require_reset("step")
         a = validate_batch(actions, self.num_envs, size=2).T  # (2, n), validated before anything changes
         task = self.task
         # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
@@ -332,7 +290,7 @@ class TwoWheelVectorEnv(VectorEnv):
             if not self._riding:
                 values[terminated, 5] = [in_bounds(v, np.pi) for v in values[terminated, 5].tolist()]
         obs[:] = values
-        return obs, earned[8], terminated, self._info(earned, progress)
+        return obs, earned[REWARD], terminated, self._info(earned, progress)
 
     def _observe_compiled(self, a: np.ndarray, restart: np.ndarray, commanded: np.ndarray | None):
         """:meth:`_observe` in one compiled pass (:func:`segway_gym.envs.two_wheel.kernels.observe`), which also
@@ -367,9 +325,8 @@ class TwoWheelVectorEnv(VectorEnv):
         """The step's info from :func:`~segway_gym.envs.two_wheel.step.outcome`'s ten values ``earned`` (and the
         path's ``progress``), warning once if a state diverged."""
         task = self.task
-        if not self._warned_divergence and not np.isfinite(earned[9]).all():
-            self._warned_divergence = True
-            warn_diverged()
+        if not np.isfinite(earned[ENERGY]).all():
+            self._warn_diverged_once()
         info = step_info(earned, self._torques[0].copy(), self._torques[1].copy(),
                          (self._force[0].copy(), self._force[1].copy()) if task.pushes.enabled else None)
         if self._riding:
@@ -378,30 +335,12 @@ class TwoWheelVectorEnv(VectorEnv):
             info["progress"] = progress
         return info
 
-    def render(self):
-        """An rgb_array frame: the env itself for num_envs == 1, else a grid of the first (up to 16)."""
-        if self.render_mode is None:
-            return None
-        if self._state is None:
-            raise ResetNeeded("Call reset() before render().")
-        from segway_gym.envs.core.drawing import tile
+    def _new_renderer(self, alone: bool):
         from segway_gym.envs.two_wheel.rendering import TwoWheelRenderer
 
-        shown = len(self._trails)
-        if self._renderer is None:
-            size = (800, 400) if shown == 1 else (400, 200)
-            self._renderer = TwoWheelRenderer(self.task.params, self.metadata["render_fps"], *size)  # nominal size
+        return TwoWheelRenderer(self.task.params, self.metadata["render_fps"], *((800, 400) if alone else (400, 200)))
 
-        def frame(i: int) -> np.ndarray:
-            self._renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt,
-                                trail=self._trails[i], path=None if self._path is None else self._path[i],
-                                commands=self._references[:, i] if self._riding else None,
-                                push=self._force[:, i])
-            return self._renderer.to_array()
-
-        return tile(frame, shown)
-
-    def close_extras(self, **kwargs):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _draw_env(self, renderer, i: int) -> None:
+        renderer.draw(self._state[:, i], self._torques[:, i], self._steps[i] * self.task.dt, trail=self._trails[i],
+                      path=None if self._path is None else self._path[i],
+                      commands=self._references[:, i] if self._riding else None, push=self._force[:, i])
