@@ -110,6 +110,7 @@ def test_the_shipped_limit_agrees_with_what_is_known(shipped):
     assert reachability.packaged_limit(TASK, TILTS[::2], RATES[::2]) is None
 
 
+@pytest.mark.slow  # a command, end to end
 def test_evaluate_reports_the_fractions(tmp_path, shipped):
     out = tmp_path / "eval"
     result = run_script("evaluate.py", "lqr", "zero", "--episodes", "5", "--out", str(out))

@@ -74,6 +74,7 @@ def test_the_asymmetric_config_is_the_history_config_without_the_history():
     assert asymmetric[SCRIPT_SECTION] == history[SCRIPT_SECTION]
 
 
+@pytest.mark.slow  # a command, end to end
 @pytest.mark.parametrize(("args", "message"), [
     (["--vec-env", "dummy"], "only --vec-env batched"),
     (["--set", "frame_stack:2"], "does not take frame_stack")])

@@ -330,6 +330,7 @@ def test_error_coordinates_export_and_hold_every_command_exactly(command, column
         ErrorObservation(venv.observation_space.__class__(-1, 1, (4,)), "position")
 
 
+@pytest.mark.slow  # a command, end to end
 def test_export_names_a_missing_model_and_evaluate_keeps_the_suffixes_that_tell_two_files_apart(tmp_path):
     from segway_gym import pretrained
 

@@ -324,6 +324,7 @@ def test_a_crafted_filter_is_refused(change, message):
         ExportedPolicy(arrays, meta)
 
 
+@pytest.mark.slow  # a command, end to end
 @pytest.mark.parametrize(("env_id", "args", "message"), [
     ("SegwayRobust-v0", ["--set", "observation_filter:ekf"], "observation_filter must be one of kalman"),
     ("SegwayPath-v0", ["--set", "observation_filter:kalman"], "planar tasks' sensors"),

@@ -205,7 +205,9 @@ def test_the_packaged_parallel_run_trains_resumes_after_kill_9_and_exports_equal
     rollout = hp["n_envs"] * hp["n_steps"]
     assert hp["n_envs"] >= 64 and hp["batch_size"] >= 512  # what makes it the parallel trainer's
     out = tmp_path / "run"
-    args = ["--algo", "ppo", "--env", env_id, "--timesteps", str(4 * rollout), "--eval-freq", str(rollout),
+    # Two rollouts: killed after the first one's evaluation, resumed through the second (SegwayPath-v0's rollout
+    # is 65,536 steps: four of them made this the suite's longest test, 108 s, for no further check).
+    args = ["--algo", "ppo", "--env", env_id, "--timesteps", str(2 * rollout), "--eval-freq", str(rollout),
             "--eval-episodes", "3", "--no-progress", "--out", str(out)]
     process = start_script("train.py", *args)
     deadline = time.time() + 240
@@ -219,7 +221,7 @@ def test_the_packaged_parallel_run_trains_resumes_after_kill_9_and_exports_equal
     assert resumed.returncode == 0, resumed.stderr
     after = RunFolder(out).evaluations()
     steps = [int(float(row["timesteps"])) for row in after]
-    assert steps == sorted(set(steps)) and steps[-1] >= 4 * rollout
+    assert steps == sorted(set(steps)) and steps[-1] >= 2 * rollout
     assert all(row["timesteps"] in {r["timesteps"] for r in after + RunFolder(out).evaluations(
         "evaluations_abandoned.csv")} for row in before)
     scored = run_script("evaluate.py", str(out / "best_model.zip"), "lqr", "--episodes", "3", "--no-plots")

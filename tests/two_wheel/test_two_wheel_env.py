@@ -330,6 +330,7 @@ def test_render_draws_the_floor_and_the_pitch():
     assert TwoWheelEnv(**TwoWheelTask(goal="path").env_kwargs()).task == TwoWheelTask(goal="path")
 
 
+@pytest.mark.slow  # a command, end to end
 def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     from segway_gym.cli import evaluate
 
