@@ -29,8 +29,8 @@ test: $(STAMP)
 	$(PY) -m ruff check .
 	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2 --dist loadgroup
 
-# The edit loop: everything but the tests marked slow (training runs, PostgreSQL, RL Zoo, trajectory
-# optimisation, killed subprocesses, the wheel); make test runs them all.
+# The edit loop: everything but the tests marked slow (training runs, commands end to end, PostgreSQL, RL Zoo,
+# trajectory optimisation, killed subprocesses, the wheel); make test runs them all.
 test-fast: $(STAMP)
 	$(PY) -m ruff check .
 	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow"
