@@ -22,7 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from segway_gym.envs.core.backends import compute_backend
-from segway_gym.envs.core.contract import check_render_mode, warn_diverged
+from segway_gym.envs.core.contract import batch_reset_mask, check_options, check_render_mode, warn_diverged
 from segway_gym.sim.validation import integer
 
 RENDERED_ENVS = 16
@@ -107,6 +107,13 @@ class SimulatedEnv(_Simulated, gym.Env[np.ndarray, np.ndarray]):
             return None
         return self._renderer.to_array()
 
+    def _reset_start(self, seed: int | None, options: dict | None) -> np.ndarray | None:
+        """What every reset does first: seed the generator, check ``options`` (only ``"state"``), and return the
+        given start as (1, state size), or None where the task draws it."""
+        gym.Env.reset(self, seed=seed)
+        options = check_options(options, ("state",))
+        return self.task.validate_start(options["state"])[None] if "state" in options else None
+
     def _new_renderer(self):
         raise NotImplementedError
 
@@ -129,6 +136,8 @@ class SimulatedBatch(_Simulated, VectorEnv):
                                 "autoreset_mode": AutoresetMode.NEXT_STEP}
     _machine_fields: ClassVar[tuple[str, ...]]
     """The rows of the batch's machine table: the family's parameter fields."""
+    _state_size: ClassVar[int]
+    """The rows of the batch's state: the family's state components."""
 
     def __init__(self, num_envs: int, max_episode_steps: int, render_mode: str | None, backend: str,
                  num_threads: int | str, task_kwargs: dict[str, Any]):
@@ -162,11 +171,37 @@ class SimulatedBatch(_Simulated, VectorEnv):
         # Row by row: small copies reuse heap memory, where one block would be fresh pages every step.
         return {name: row.copy() for name, row in zip(self._machine_fields, self._machine_table, strict=True)}
 
-    def _seed(self, seed: int | list | tuple | None) -> None:
-        """Seed the batch's one generator (Gymnasium allows a seed per env: the first is taken)."""
+    def _reset_envs(self, seed, options: dict | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """What every reset does first: seed the batch's one generator (Gymnasium allows a seed per env: the first
+        is taken), check ``options`` (``"state"``, ``"reset_mask"``) and make the state on the first reset.
+        Returns ``(mask, partial, start)``: the envs to reset, the given mask (None without one), and their given
+        starts (len(mask), state size), or None where the task draws them."""
         if isinstance(seed, (list, tuple)):
             seed = seed[0]
         VectorEnv.reset(self, seed=seed)
+        options = check_options(options, ("state", "reset_mask"))
+        mask, partial = batch_reset_mask(options, self.num_envs, self._state is not None)
+        start = None
+        if "state" in options:
+            start = self.task.validate_start(options["state"], shape=(self.num_envs, self._state_size))[mask]
+        if self._state is None:
+            self._state = np.zeros((self._state_size, self.num_envs))
+        return mask, partial, start
+
+    def _restarting(self) -> np.ndarray | None:
+        """The envs that ended last step and restart on this one (NEXT_STEP autoreset), or None."""
+        return np.flatnonzero(self._prev_done) if self._prev_done.any() else None
+
+    def _end_step(self, reward: np.ndarray, terminated: np.ndarray, restarted: np.ndarray | None) -> np.ndarray:
+        """A step's autoreset bookkeeping: each env's truncation at ``max_episode_steps``, reward 0 and both flags
+        False for the ``restarted`` envs, and which envs restart on the next step. Returns ``truncated``."""
+        truncated = self._steps >= self.max_episode_steps
+        if restarted is not None:
+            reward[restarted] = 0.0
+            terminated[restarted] = False
+            truncated[restarted] = False
+        self._prev_done = terminated | truncated
+        return truncated
 
     def render(self):
         """An rgb_array frame: the env itself for num_envs == 1, else a grid of the first (up to 16)."""

@@ -57,8 +57,6 @@ def inlined(module, names, calls=None, inline="always"):
     return {name: namespace[name] for name in names}
 
 
-
-
 def stand_in(module, functions: dict) -> types.ModuleType:
     """A stand-in for ``module`` whose functions are the compiled ``functions``: code that calls another module's
     functions as ``module.name`` (the two-wheeled physics calls the planar physics so) reaches the compiled ones,

@@ -13,7 +13,6 @@ from segway_gym.envs.core.base import SimulatedEnv
 from segway_gym.envs.core.contract import (
     OBSERVATION_BOUND,
     PARAMS_INFO,
-    check_options,
     in_bounds,
     on_floats,
 )
@@ -235,11 +234,7 @@ class SegwayEnv(SimulatedEnv):
 
     # Gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        options = check_options(options, ("state",))
-        start = None
-        if "state" in options:
-            start = self.task.validate_start(options["state"])[None]
+        start = self._reset_start(seed, options)
         # The same draws, in the same order, as a batch of one (SegwayVectorEnv).
         episode = self.task.sample_episodes(self.np_random, 1, start)
         self._state = tuple(float(v) for v in episode.start[0])

@@ -17,13 +17,10 @@ from segway_gym.envs.core.contract import (
     MAX_EPISODE_STEPS,
     OBSERVATION_BOUND,
     PARAMS_INFO,
-    batch_reset_mask,
-    check_options,
     in_bounds,
 )
-from segway_gym.envs.planar.reward import COST_TERMS
-from segway_gym.envs.planar.step import actuate, held, lagged, outcome, step_info
-from segway_gym.envs.planar.task import SegwayTask, is_terminal
+from segway_gym.envs.planar.step import COST, actuate, held, lagged, outcome, step_info
+from segway_gym.envs.planar.task import STATE_NAMES, SegwayTask, is_terminal
 from segway_gym.sim import disturbances, physics
 from segway_gym.sim.params import PARAM_FIELDS, ParamsTuple
 
@@ -88,6 +85,7 @@ class SegwayVectorEnv(SimulatedBatch):
 
     _task_class = SegwayTask
     _machine_fields = PARAM_FIELDS
+    _state_size = len(STATE_NAMES)
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
                  render_mode: str | None = None, backend: str = "auto", num_threads: int | str = "auto",
@@ -127,14 +125,7 @@ class SegwayVectorEnv(SimulatedBatch):
         self.task = self.task.with_sensor(obs_noise, tilt_bias)
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
-        self._seed(seed)
-        options = check_options(options, ("state", "reset_mask"))
-        mask, partial = batch_reset_mask(options, self.num_envs, self._state is not None)
-        start = None
-        if "state" in options:
-            start = self.task.validate_start(options["state"], shape=(self.num_envs, 4))[mask]
-        if self._state is None:
-            self._state = np.zeros((4, self.num_envs))
+        mask, partial, start = self._reset_envs(seed, options)
         index = np.flatnonzero(mask)
         self._restart(index, self._begin_episodes(index, start))
         self._scored_reference[:] = self._reference
@@ -174,7 +165,7 @@ class SegwayVectorEnv(SimulatedBatch):
         a = validate_batch(actions, self.num_envs)
         task, rng = self.task, self.np_random
         # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
-        index = np.flatnonzero(self._prev_done) if self._prev_done.any() else None
+        index = self._restarting()
         # The step's draws, in the batch's one order: torque noise, the next pushes, new episodes, sensor noise.
         if task.actuator.torque_noise > 0:
             self._draw_normals(self._torque_noise, self._one_column, None if index is None else ~self._prev_done)
@@ -215,12 +206,7 @@ class SegwayVectorEnv(SimulatedBatch):
             for array, value in zip(self._push, values, strict=True):
                 array[ended] = value
         if not numba:
-            truncated = self._steps >= self.max_episode_steps
-            if index is not None:
-                reward[index] = 0.0
-                terminated[index] = False
-                truncated[index] = False
-            self._prev_done = terminated | truncated
+            truncated = self._end_step(reward, terminated, index)
         return obs, reward, terminated, truncated, info
 
     def _draw_normals(self, out: np.ndarray, columns: np.ndarray, where: np.ndarray | None = None) -> None:
@@ -295,7 +281,7 @@ class SegwayVectorEnv(SimulatedBatch):
             r if isinstance(r, np.ndarray) else None
             for r in commands.cost_references(task.commands.kind, self._scored_reference))
         if self.backend == "numba":
-            terms = np.empty((len(COST_TERMS) + 1, n))  # the terms and their sum; fresh each step: info holds views
+            terms = np.empty((COST + 1, n))  # the terms and their sum; fresh each step: info holds views
             energy, reward, terminated = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
             with self._threads.timed():  # this step's thread count, and its time for the choice
                 diverged = _kernels().step(
@@ -306,7 +292,7 @@ class SegwayVectorEnv(SimulatedBatch):
                     self._reference if task.commands.enabled else None,
                     None if self._torque_in_kernel else self._torque, self.max_episode_steps,
                     np.empty(n, dtype=bool) if truncated is None else truncated, self._prev_done)
-            cost = terms[len(COST_TERMS)]
+            cost = terms[COST]
         else:
             state = tuple(self._state)
             *terms, cost, reward, energy = outcome(

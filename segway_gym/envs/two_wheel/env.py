@@ -15,7 +15,6 @@ from segway_gym.envs.core.base import SimulatedEnv
 from segway_gym.envs.core.contract import (
     OBSERVATION_BOUND,
     PARAMS_INFO,
-    check_options,
     in_bounds,
     on_floats,
 )
@@ -299,9 +298,7 @@ class TwoWheelEnv(SimulatedEnv):
 
     # Gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        options = check_options(options, ("state",))
-        start = self.task.validate_start(options["state"])[None] if "state" in options else None
+        start = self._reset_start(seed, options)
         # The same draws, in the same order, as a batch of one (TwoWheelVectorEnv).
         episode = self.task.sample_episodes(self.np_random, 1, start, build_paths=self._kernel is None)
         self._state = tuple(episode.start[0].tolist())

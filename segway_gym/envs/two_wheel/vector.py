@@ -15,8 +15,6 @@ from segway_gym.envs.core.contract import (
     MAX_EPISODE_STEPS,
     OBSERVATION_BOUND,
     PARAMS_INFO,
-    batch_reset_mask,
-    check_options,
     in_bounds,
 )
 from segway_gym.envs.two_wheel import paths
@@ -72,6 +70,7 @@ class TwoWheelVectorEnv(SimulatedBatch):
 
     _task_class = TwoWheelTask
     _machine_fields = TWO_WHEEL_FIELDS
+    _state_size = len(two_wheel.STATE_NAMES)
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = MAX_EPISODE_STEPS,
                  render_mode: str | None = None, backend: str = "auto", num_threads: int | str = "auto",
@@ -119,14 +118,7 @@ class TwoWheelVectorEnv(SimulatedBatch):
         return None if self._path is None else self._path.copy()
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
-        self._seed(seed)
-        options = check_options(options, ("state", "reset_mask"))
-        mask, _ = batch_reset_mask(options, self.num_envs, self._state is not None)
-        start = None
-        if "state" in options:
-            start = self.task.validate_start(options["state"], shape=(self.num_envs, 7))[mask]
-        if self._state is None:
-            self._state = np.zeros((7, self.num_envs))
+        mask, _, start = self._reset_envs(seed, options)
         index = np.flatnonzero(mask)
         self._begin_episodes(index, start)
         if self._threads is not None:
@@ -180,7 +172,7 @@ class TwoWheelVectorEnv(SimulatedBatch):
         a = validate_batch(actions, self.num_envs, size=2).T  # (2, n), validated before anything changes
         task = self.task
         # The envs that ended last step restart now (NEXT_STEP autoreset): their actions are ignored.
-        index = np.flatnonzero(self._prev_done) if self._prev_done.any() else None
+        index = self._restarting()
         history = self._history
         history[1:] = history[:-1]
         history[0] = a
@@ -245,12 +237,7 @@ class TwoWheelVectorEnv(SimulatedBatch):
             obs, reward, terminated, info = self._observe(a)
         if self._threads is not None:
             self._threads.end()  # learns from the compiled passes' time
-        truncated = self._steps >= self.max_episode_steps
-        if index is not None:
-            reward[index] = 0.0
-            terminated[index] = False
-            truncated[index] = False
-        self._prev_done = terminated | truncated
+        truncated = self._end_step(reward, terminated, index)
         if self.render_mode is not None:
             for i, trail in enumerate(self._trails):
                 trail.append((self._state[0, i], self._state[1, i]))
@@ -302,7 +289,7 @@ class TwoWheelVectorEnv(SimulatedBatch):
             columns = list(task.noisy_components)
             self._sensor_noise[columns] = self.np_random.standard_normal((n, len(columns))).T
         obs = np.empty((n, self.single_observation_space.shape[0]), dtype=np.float32)
-        terms, reward, energy = np.empty((8, n)), np.empty(n), np.empty(n)
+        terms, reward, energy = np.empty((REWARD, n)), np.empty(n), np.empty(n)  # the terms and their sum
         terminated = np.empty(n, dtype=bool)
         progress = None if self._riding else np.empty(n)
         new_paths, self._new_paths = self._new_paths, None
