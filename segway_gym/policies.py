@@ -3,7 +3,7 @@
 A POLICY argument of ``segway-gym evaluate`` (and of the benchmark scripts) is
 
 * a classical baseline of :mod:`segway_gym.control.planar.baselines` (``lqr``,
-  ``lqr_delay``, ``lqg``, ``pid``, ``zero``, ``random``), designed for the task;
+  ``lqr_delay``, ``lqg``, ``mpc``, ``pid``, ``zero``, ``random``), designed for the task;
 * an exported policy file, ``.npz`` or ``.onnx`` (:mod:`segway_gym.export`);
 * a shipped agent, ``pretrained:ALGO`` or ``pretrained:ENV_ID/ALGO``
   (:mod:`segway_gym.pretrained`);

@@ -7,8 +7,8 @@
     python evaluate.py lqr lqr_delay pid --env SegwayRobust-v0
     python evaluate.py lqr lqr_delay lqg pid --suite robust --out results/robust/
 
-A POLICY is ``lqr``, ``lqr_delay``, ``lqg``, ``pid``, ``zero``, ``random``; the path
-of an SB3 model ``.zip`` written by train.py or RL Zoo (its algorithm comes from
+A POLICY is ``lqr``, ``lqr_delay``, ``lqg``, ``mpc`` (CasADi, the ``optimal`` extra),
+``pid``, ``zero``, ``random``; the path of an SB3 model ``.zip`` written by train.py or RL Zoo (its algorithm comes from
 the run folder's config.yml or --algo; its VecNormalize statistics are applied
 when the folder has them); an exported policy ``.npz`` or ``.onnx`` (export.py);
 or a shipped agent, ``pretrained:ppo`` or ``pretrained:SegwayRobust-v0/ppo``.

@@ -5,6 +5,9 @@
   (:class:`~segway_gym.control.planar.controllers.DelayCompensatedLQR`);
 * ``lqg``: ``lqr_delay`` on the state a steady-state Kalman filter estimates from the task's sensors
   (:class:`~segway_gym.control.planar.estimation.LQG`);
+* ``mpc``: nonlinear model predictive control on the exact model, with the motor and tilt limits as
+  constraints and LQR's cost-to-go as its terminal cost, behind ``lqg``'s filter where the sensor is noisy
+  (:func:`segway_gym.control.planar.mpc.mpc`; needs CasADi, the ``optimal`` extra);
 * ``pid``: the PD controller (a PID without integral action);
 * ``zero``: no torque; ``random``: uniform random actions.
 """
@@ -16,7 +19,7 @@ from segway_gym.control.planar.controllers import Policy
 from segway_gym.envs.planar.task import SegwayTask
 from segway_gym.errors import PolicyError
 
-BASELINES = ("lqr", "lqr_delay", "lqg", "pid", "zero", "random")
+BASELINES = ("lqr", "lqr_delay", "lqg", "mpc", "pid", "zero", "random")
 
 
 def unknown_policy(name: str) -> PolicyError:
@@ -32,6 +35,13 @@ def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
         return controllers.lqr_delay(task)
     if name == "lqg":
         return estimation.lqg(task)
+    if name == "mpc":
+        from segway_gym.control.planar import mpc  # CasADi is imported only for it
+
+        try:
+            return mpc.mpc(task)
+        except ImportError as error:
+            raise PolicyError(str(error)) from None
     if name == "pid":
         return controllers.pd(task)
     if name == "zero":

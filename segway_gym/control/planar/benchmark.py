@@ -26,30 +26,45 @@ def evaluate(policies: dict, model_names: set, env_id: str, env_kwargs: dict, ep
              progress: bool = True) -> tuple[dict, dict[str, Rollouts]]:
     """``(results, rollouts)`` of ``policies`` on ``episodes`` starts drawn from ``seed``.
 
-    The learned policies (``model_names``) get their return and cost relative to LQR on the same starts;
-    LQR is run for them even where it is not among ``policies`` (its rollout is then in ``rollouts`` only).
+    The learned policies (``model_names``) and the planners (``mpc``) get their return and cost relative to LQR on
+    the same starts; LQR is run for them even where it is not among ``policies`` (its rollout is then in
+    ``rollouts`` only).
     ``results`` is :mod:`segway_gym.control.planar.reports`' format.
     """
     from tqdm import tqdm
 
     starts = evaluation.start_states(env_kwargs, episodes, seed)
     to_run = dict(policies)
-    if model_names and REFERENCE not in to_run:
+    scored = set(model_names) | {name for name, policy in policies.items() if plans(policy)}
+    if scored and REFERENCE not in to_run:
         to_run[REFERENCE] = baseline(REFERENCE, env_kwargs)
-    rollouts = {}
+    rollouts, solver = {}, {}
     with tqdm(total=len(to_run) * MAX_EPISODE_STEPS, desc="episodes", unit="step", leave=False,
               disable=None if progress else True) as bar:
         for index, (name, policy) in enumerate(to_run.items()):
             bar.set_postfix_str(name)
             rollouts[name] = evaluation.rollout(policy, env_kwargs, starts, progress=bar.update, seed=seed)
+            solver[name] = solver_metrics(policy)
             bar.n = (index + 1) * MAX_EPISODE_STEPS
             bar.refresh()
-    metrics = {name: evaluation.summarize(r) for name, r in rollouts.items()}
-    for name in model_names:
+    metrics = {name: {**evaluation.summarize(r), **solver[name]} for name, r in rollouts.items()}
+    for name in scored:
         metrics[name] = add_lqr_ratios(metrics[name], metrics[REFERENCE])
     results = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes, "seed": seed,
                "policies": {name: metrics[name] for name in policies}}
     return results, rollouts
+
+
+def plans(policy) -> bool:
+    """Whether ``policy`` solves a problem each step (``mpc``: it keeps
+    :class:`~segway_gym.control.planar.mpc.SolveStats`)."""
+    return hasattr(getattr(policy, "stats", None), "as_dict")
+
+
+def solver_metrics(policy) -> dict:
+    """What a planning policy (``mpc``) did in its last rollout: its solves, its fallbacks to LQR, its solve times
+    (:meth:`segway_gym.control.planar.mpc.SolveStats.as_dict`); nothing for a policy that does not plan."""
+    return policy.stats.as_dict() if plans(policy) else {}
 
 
 def regions_of_attraction(policies: dict, env_kwargs: dict, grid: int, max_rate: float, seed: int,

@@ -77,6 +77,8 @@ class LQRDesign:
     r: np.ndarray
     gain: np.ndarray  # K, shape (4,): a = -K·s
     closed_loop_eigenvalues: np.ndarray  # of Ad - Bd·K, all inside the unit circle
+    cost_to_go: np.ndarray  # P, (4, 4): the Riccati solution, sᵀ·P·s the cost LQR pays from s (0 in x's row and
+    # column when x drops out of the design)
 
 
 def lqr_design(task: SegwayTask | None = None) -> LQRDesign:
@@ -108,7 +110,9 @@ def lqr_design(task: SegwayTask | None = None) -> LQRDesign:
     gain = np.zeros(4)
     gain[kept] = np.linalg.solve(r + bd[kept].T @ p @ bd[kept], bd[kept].T @ p @ ad[kept, kept]).reshape(-1)
     eig = np.linalg.eigvals(ad - bd @ gain.reshape(1, 4))
-    return LQRDesign(a, b, ad, bd, q, r, gain, eig)
+    cost_to_go = np.zeros((4, 4))
+    cost_to_go[kept, kept] = p
+    return LQRDesign(a, b, ad, bd, q, r, gain, eig, cost_to_go)
 
 
 def lqr(task: SegwayTask | None = None) -> LinearStateFeedback:

@@ -41,12 +41,21 @@ TRACKING_COLUMNS = {
 }
 """The columns a tracking task adds (:func:`segway_gym.control.planar.evaluation.tracking_metrics`), by its command."""
 
+SOLVER_COLUMNS = [("mpc_fallbacks", "fallbacks", "{:.0f}"), ("solve_ms_median", "solve (ms)", "{:.2f}"),
+                  ("solve_ms_p99", "p99 (ms)", "{:.2f}")]
+"""The columns of a table with a planning controller in it (``mpc``,
+:class:`~segway_gym.control.planar.mpc.SolveStats`): its solves that fell back to LQR, and the median and 99th
+percentile of its solve times."""
+
+
 def columns(results: dict) -> list[tuple[str, str, str]]:
-    """The table's columns: the common ones, then those of the task's command, if it has one."""
+    """The table's columns: the common ones, then those of the task's command, if it has one, then the solver's
+    where a policy plans."""
     from segway_gym.envs.planar.task import SegwayTask
 
     kind = SegwayTask.from_kwargs(**results.get("env_kwargs", {})).commands.kind
-    return COLUMNS + TRACKING_COLUMNS.get(kind, [])
+    planned = any("mpc_solves" in metrics for metrics in results["policies"].values())
+    return COLUMNS + TRACKING_COLUMNS.get(kind, []) + (SOLVER_COLUMNS if planned else [])
 
 
 def cells(metrics: dict, table_columns=COLUMNS) -> list[str]:
