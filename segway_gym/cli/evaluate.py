@@ -18,7 +18,7 @@ folder, or whose run kept its VecNormalize statistics as a pickle only, needs it
 exported policies never hold any.
 
 --env picks the registered env (default: the models' own run, else Segway-v0);
-the two-wheeled SegwayTurn-v0 and SegwayPath-v0 take the baselines lqr and zero
+the two-wheeled SegwayTurn-v0 and SegwayPath-v0 take the baselines lqr, mpc and zero
 and SB3 models trained on them (writing results.json, results.md and floor.png,
 the tracks on the floor);
 --env-kwargs go on top of its arguments. With --out DIR it writes results.json,
@@ -139,7 +139,7 @@ def evaluate_two_wheel(args, overrides: dict) -> dict:
     """The table of the two-wheeled envs (SegwayTurn-v0, SegwayPath-v0): their baselines and the policies trained
     on them (SB3 models, exports, shipped agents), on the same episodes."""
     from segway_gym.control.two_wheel import evaluation as two_wheel_evaluation
-    from segway_gym.control.two_wheel.controllers import TWO_WHEEL_BASELINES, two_wheel_baseline
+    from segway_gym.control.two_wheel.baselines import TWO_WHEEL_BASELINES, two_wheel_baseline
     from segway_gym.envs.registration import env_kwargs
     from segway_gym.envs.two_wheel.task import TwoWheelTask
     from segway_gym.policies import is_policy_file, policy_name, policy_task

@@ -1,5 +1,5 @@
-"""What the control of every family shares: discretisation, what a baseline is designed for, the ratios to
-LQR, the robustness suite's cells and table, and an episode's GIF."""
+"""What the control of every family shares: discretisation, the actions a known delay holds, what a baseline
+is designed for, the ratios to LQR, the robustness suite's cells and table, and an episode's GIF."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
+from segway_gym.sim import filtering
+
 SUITE_METRICS = ("success_rate", "mean_return", "mean_cost")
 """What the suite keeps of each policy in each condition."""
 TILT_BIASES = (0.02, 0.05, 0.1, 0.2)
@@ -17,6 +19,34 @@ TILT_BIASES = (0.02, 0.05, 0.1, 0.2)
 (:func:`segway_gym.control.planar.suite.scaled_sensor`)."""
 MACHINE_KEYS = ("params", "param_ranges")
 """The keyword arguments that describe the machine itself, which the classical baselines do not know."""
+
+
+class ActionsInFlight:
+    """The actions a delay of ``delay`` whole steps still holds, per env of a batch, newest first: what a
+    controller that knows what it commanded remembers. ``push`` adds this step's actions and gives the
+    commands the motors get during it (the oldest in flight; this step's own without a delay). One action per
+    env (``values`` (N, delay)), or ``action_size`` of them (``values`` (N, delay, action_size): both wheels).
+
+    >>> queue = ActionsInFlight(delay=2, num_envs=1)
+    >>> [float(queue.push(np.array([a]))[0]) for a in (0.1, 0.2, 0.3)]
+    [0.0, 0.0, 0.1]
+    """
+
+    def __init__(self, delay: int, num_envs: int = 1, action_size: int | None = None):
+        self.delay, self.action_size = int(delay), action_size
+        self.reset(num_envs)
+
+    def reset(self, num_envs: int = 1) -> None:
+        shape = (num_envs, self.delay) + (() if self.action_size is None else (self.action_size,))
+        self.values = np.zeros(shape)  # a_{t-1} ... a_{t-delay}
+
+    def restart(self, mask: np.ndarray) -> None:
+        """New episodes where ``mask`` is true: nothing in flight there."""
+        self.values[mask] = 0.0
+
+    def push(self, actions: np.ndarray) -> np.ndarray:
+        self.values, command = filtering.shift(self.values, np.asarray(actions, dtype=np.float64))
+        return command
 
 
 def designed_for(env_kwargs: dict) -> dict:

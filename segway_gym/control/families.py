@@ -8,7 +8,7 @@ never the id's spelling.
 
 >>> from segway_gym.control.families import control_of
 >>> control_of("SegwayPath-v0").baselines
-('lqr', 'zero')
+('lqr', 'mpc', 'zero')
 >>> measure = control_of("Segway-v0").evaluator({}, episodes=4, seed=0)
 >>> round(measure(control_of("Segway-v0").baseline("lqr", {}))["success_rate"], 2)
 1.0
@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 from segway_gym.control import common
 from segway_gym.control.planar import baselines, evaluation
-from segway_gym.control.two_wheel import controllers as two_wheel_control
+from segway_gym.control.two_wheel import baselines as two_wheel_baselines
 from segway_gym.control.two_wheel import evaluation as two_wheel_evaluation
 from segway_gym.envs.registration import family_of
 
@@ -58,13 +58,13 @@ def _two_wheel_evaluator(env_kwargs: dict, episodes: int, seed: int):
 
 
 def _two_wheel_baseline(name: str, env_kwargs: dict, seed: int = 0):
-    return two_wheel_control.two_wheel_baseline(name, env_kwargs)
+    return two_wheel_baselines.two_wheel_baseline(name, env_kwargs)
 
 
 CONTROL = {
     "planar": ControlFamily(baselines.BASELINES, baselines.baseline, _planar_evaluator, common.add_lqr_ratios,
                             evaluation.score_against_lqr, evaluation.REPORTED),
-    "two_wheel": ControlFamily(two_wheel_control.TWO_WHEEL_BASELINES, _two_wheel_baseline, _two_wheel_evaluator,
+    "two_wheel": ControlFamily(two_wheel_baselines.TWO_WHEEL_BASELINES, _two_wheel_baseline, _two_wheel_evaluator,
                                two_wheel_evaluation.add_lqr_ratios, two_wheel_evaluation.score_against_lqr,
                                two_wheel_evaluation.TWO_WHEEL_REPORTED),
 }

@@ -12,7 +12,8 @@ from segway_gym.errors import PolicyError
 
 pytest.importorskip("casadi")
 
-from segway_gym.control.planar.mpc import MPCSettings, NonlinearMPC, handover_rows  # noqa: E402
+from segway_gym.control.planar.mpc import NonlinearMPC, handover_rows  # noqa: E402
+from segway_gym.control.planning import MPCSettings  # noqa: E402
 
 TASK = SegwayTask()
 HARD_START = (0.0, 0.225, 0.0, 2.0)
@@ -143,3 +144,33 @@ def test_a_batch_plans_each_row_on_its_own():
     assert actions.shape == (2, 1) and actions[0, 0] == pytest.approx(-actions[1, 0], abs=1e-6)  # mirror images
     single = NonlinearMPC(TASK, MPCSettings(horizon=10))(batch[0])
     assert single.shape == (1,) and single[0] == pytest.approx(actions[0, 0], abs=1e-6)
+
+
+def test_one_sqp_iteration_is_the_gauss_newton_step_of_an_independent_rollout():
+    # Away from every constraint a QP step is the unconstrained Gauss-Newton step -(JᵀJ)⁻¹Jᵀr: checked here against
+    # the residuals of a rollout by the env's own float physics, differentiated by central differences.
+    from segway_gym.sim import physics
+
+    settings = MPCSettings(horizon=8, hold=2, handover=False)
+    policy = NonlinearMPC(TASK, settings)
+    design = controllers.lqr_design(TASK)
+    start, plan = np.array([0.1, 0.04, -0.1, 0.05]), np.full(8, 0.05)
+    segway, n = physics.model(TASK.params), settings.horizon
+    factor = np.linalg.cholesky(design.cost_to_go).T
+
+    def residual(actions):
+        state, states = tuple(start), []
+        for action in actions:
+            for _ in range(settings.hold):
+                state = physics.integrate(state, action * TASK.params.max_torque, TASK.dt, 1, segway)
+            states.append(state)
+        states = np.array(states)
+        stage = np.sqrt(settings.hold * np.diag(design.q)) * states[:-1]
+        torque = np.sqrt(settings.hold * design.r[0, 0]) * actions
+        return np.concatenate([stage.T.ravel(order="F"), torque, factor @ states[-1]])
+
+    jacobian = np.column_stack([(residual(plan + 1e-6 * e) - residual(plan - 1e-6 * e)) / 2e-6 for e in np.eye(n)])
+    expected = plan - np.linalg.solve(jacobian.T @ jacobian, jacobian.T @ residual(plan))
+    assert np.all(np.abs(expected) < 0.9) and np.all(np.abs(expected - plan) < settings.trust_radius)
+    solved, _ = policy._horizon.step(start, plan[None, :], np.zeros(4))
+    assert np.asarray(solved).ravel() == pytest.approx(expected, abs=1e-6)

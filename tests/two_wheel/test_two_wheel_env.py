@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import segway_gym
 from segway_gym import SegwayEnv, TwoWheelEnv, TwoWheelVectorEnv
+from segway_gym.control.two_wheel import baselines as two_wheel_baselines
 from segway_gym.control.two_wheel import controllers as two_wheel_control
 from segway_gym.envs.core.contract import PARAMS_INFO
 from segway_gym.envs.registration import TWO_WHEEL_DEFAULTS
@@ -200,7 +201,7 @@ def test_observations_stay_in_the_space_and_info_has_the_same_keys(env_id):
 
 def test_the_riding_commands_change_and_the_observation_shows_the_next():
     env = gym.make("SegwayTurn-v0")
-    rider = two_wheel_control.two_wheel_baseline("lqr", {"goal": "ride"})  # rides the whole episode, up
+    rider = two_wheel_baselines.two_wheel_baseline("lqr", {"goal": "ride"})  # rides the whole episode, up
     obs, info = env.reset(seed=0)
     assert (obs[4], obs[5]) == pytest.approx((info["speed_command"], info["yaw_rate_command"]))
     seen, shown = set(), (obs[4], obs[5])
@@ -252,7 +253,7 @@ def test_path_errors_in_the_machines_frame():
 
 def test_leaving_the_path_ends_the_episode():
     env = TwoWheelEnv(goal="path", path_limit=0.5)
-    rider = two_wheel_control.two_wheel_baseline("lqr", {"goal": "ride"})
+    rider = two_wheel_baselines.two_wheel_baseline("lqr", {"goal": "ride"})
     obs, _ = env.reset(seed=0)
     terminated, steps = False, 0
     while not terminated and steps < 1000:  # balanced, in a tight circle to the left: away from the path
@@ -292,7 +293,7 @@ def test_the_linearisation_matches_finite_differences_of_the_model():
 def test_lqr_rides_and_follows_every_episode(env_id):
     kwargs = TWO_WHEEL_DEFAULTS[env_id]
     path = kwargs.get("goal") == "path"
-    policy = two_wheel_control.two_wheel_baseline("lqr", kwargs)
+    policy = two_wheel_baselines.two_wheel_baseline("lqr", kwargs)
     envs = TwoWheelVectorEnv(20, **kwargs)
     obs, _ = envs.reset(seed=11)
     fell = np.zeros(20, dtype=bool)
@@ -308,10 +309,10 @@ def test_lqr_rides_and_follows_every_episode(env_id):
         assert info["progress"].min() > 7.5  # m in 10 s at 1 m/s (pushes, on the robust machines, slow it)
     else:
         assert np.median(np.abs(errors)) < 0.05  # rad/s off the commanded yaw rate
-    zero = two_wheel_control.two_wheel_baseline("zero", kwargs)
+    zero = two_wheel_baselines.two_wheel_baseline("zero", kwargs)
     assert zero(obs).shape == (20, 2) and not zero(obs).any()
     with pytest.raises(ValueError, match="lqr_delay"):
-        two_wheel_control.two_wheel_baseline("lqr_delay", kwargs)
+        two_wheel_baselines.two_wheel_baseline("lqr_delay", kwargs)
 
 
 def test_render_draws_the_floor_and_the_pitch():
@@ -347,7 +348,7 @@ def test_evaluate_scores_the_baselines_on_the_floor(tmp_path, capsys):
     assert capsys.readouterr().err == "evaluate.py: error: runs/x/best_model.zip: no such model file\n"
     assert evaluate.main(["pretrained:ppo", "pid", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "baselines lqr, zero and the policies trained on it" in error
+    assert error.count("\n") == 1 and "baselines lqr, mpc, zero and the policies trained on it" in error
     assert "got 'pid'" in error
     assert evaluate.main(["pretrained:Segway-v0/ppo", "--env", "SegwayTurn-v0", "--episodes", "2"]) == 2
     assert "pretrained:Segway-v0/ppo was trained on Segway-v0, not SegwayTurn-v0" in capsys.readouterr().err
@@ -453,7 +454,7 @@ def test_a_noisy_batch_of_one_draws_what_the_single_env_draws(env_id):
     obs, _ = env.reset(seed=3)
     batch_obs, _ = vec.reset(seed=3)
     np.testing.assert_array_equal(batch_obs[0], obs)
-    policy = two_wheel_control.two_wheel_baseline("lqr", kwargs)
+    policy = two_wheel_baselines.two_wheel_baseline("lqr", kwargs)
     for _ in range(200):
         action = policy(obs)
         obs, reward, terminated, _, info = env.step(action)
@@ -520,7 +521,7 @@ def test_a_robust_batch_of_one_is_the_single_env_across_resets(backend):
     # numba's sine (2 ulp) and fused multiply-adds differ from math's by 1e-16 a step; the upright machine is
     # unstable, so that grows as exp(sqrt(g/h)·t), some thousand times over an episode of 250 steps.
     tolerance = 1e-12 if backend == "numpy" else 1e-10
-    policy = two_wheel_control.two_wheel_baseline("lqr", ROBUST)
+    policy = two_wheel_baselines.two_wheel_baseline("lqr", ROBUST)
     obs, info = env.reset(seed=5)
     batch_obs, batch_info = vec.reset(seed=5)
     np.testing.assert_array_equal(batch_obs[0], obs)
@@ -551,7 +552,7 @@ def test_a_robust_batch_of_one_is_the_single_env_across_resets(backend):
 def test_the_robust_machines_pushes_and_motors_are_what_the_arguments_say():
     ranges = ROBUST["param_ranges"]
     kwargs = {**ROBUST, "push_rate": 2.0}  # pushes every half second, so that a few episodes show many
-    env, policy = TwoWheelEnv(**kwargs), two_wheel_control.two_wheel_baseline("lqr", kwargs)
+    env, policy = TwoWheelEnv(**kwargs), two_wheel_baselines.two_wheel_baseline("lqr", kwargs)
     masses, angles, magnitudes, starts = [], [], [], 0
     for seed in range(20):
         obs, info = env.reset(seed=seed)
@@ -742,7 +743,7 @@ def test_a_tyre_mismatch_is_drawn_per_episode_and_the_batch_is_each_machine(back
         single.reset(seed=0)
         _copy_episode(vec, i, single)
         singles.append(single)
-    policy = two_wheel_control.two_wheel_baseline("lqr", quiet)
+    policy = two_wheel_baselines.two_wheel_baseline("lqr", quiet)
     going = np.ones(n, dtype=bool)
     for _ in range(100):
         action = np.array([policy(row) for row in obs])

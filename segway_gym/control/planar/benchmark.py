@@ -16,6 +16,7 @@ from segway_gym.control.common import add_lqr_ratios, write_gif
 from segway_gym.control.planar import evaluation, reachability
 from segway_gym.control.planar.baselines import BASELINES, baseline
 from segway_gym.control.planar.evaluation import Rollouts
+from segway_gym.control.planning import plans, solver_metrics
 from segway_gym.envs.core.contract import MAX_EPISODE_STEPS
 from segway_gym.envs.planar.task import SegwayTask
 
@@ -53,18 +54,6 @@ def evaluate(policies: dict, model_names: set, env_id: str, env_kwargs: dict, ep
     results = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes, "seed": seed,
                "policies": {name: metrics[name] for name in policies}}
     return results, rollouts
-
-
-def plans(policy) -> bool:
-    """Whether ``policy`` solves a problem each step (``mpc``: it keeps
-    :class:`~segway_gym.control.planar.mpc.SolveStats`)."""
-    return hasattr(getattr(policy, "stats", None), "as_dict")
-
-
-def solver_metrics(policy) -> dict:
-    """What a planning policy (``mpc``) did in its last rollout: its solves, its fallbacks to LQR, its solve times
-    (:meth:`segway_gym.control.planar.mpc.SolveStats.as_dict`); nothing for a policy that does not plan."""
-    return policy.stats.as_dict() if plans(policy) else {}
 
 
 def regions_of_attraction(policies: dict, env_kwargs: dict, grid: int, max_rate: float, seed: int,

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from segway_gym.control.common import discretize
+from segway_gym.control.common import ActionsInFlight, discretize
 from segway_gym.envs.core.commands import STATE_COLUMNS
 from segway_gym.envs.planar.task import SegwayTask
-from segway_gym.sim import filtering, physics
+from segway_gym.sim import physics
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """What every evaluation takes: a callable from a (N, 4 + k) batch of observations to (N, 1) actions (or
@@ -150,32 +150,6 @@ def delayed_model(design: LQRDesign, time_constant: float, delay: int, dt: float
     else:
         bd[:n] = bd_motor
     return ad, bd
-
-
-class ActionsInFlight:
-    """The actions a delay of ``delay`` whole steps still holds, per env of a batch, newest first: what a
-    controller that knows what it commanded remembers. ``push`` adds this step's actions and gives the
-    commands the motors get during it (the oldest in flight; this step's own without a delay).
-
-    >>> queue = ActionsInFlight(delay=2, num_envs=1)
-    >>> [float(queue.push(np.array([a]))[0]) for a in (0.1, 0.2, 0.3)]
-    [0.0, 0.0, 0.1]
-    """
-
-    def __init__(self, delay: int, num_envs: int = 1):
-        self.delay = int(delay)
-        self.reset(num_envs)
-
-    def reset(self, num_envs: int = 1) -> None:
-        self.values = np.zeros((num_envs, self.delay))  # a_{t-1} ... a_{t-delay}
-
-    def restart(self, mask: np.ndarray) -> None:
-        """New episodes where ``mask`` is true: nothing in flight there."""
-        self.values[mask] = 0.0
-
-    def push(self, actions: np.ndarray) -> np.ndarray:
-        self.values, command = filtering.shift(self.values, np.asarray(actions, dtype=np.float64))
-        return command
 
 
 class DelayCompensatedLQR:

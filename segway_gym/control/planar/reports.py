@@ -17,6 +17,7 @@ from pathlib import Path
 
 from segway_gym.control.common import SUITE_METRICS, suite_table
 from segway_gym.control.planar.evaluation import METRICS
+from segway_gym.control.planning import SOLVER_METRICS
 from segway_gym.envs.planar.reward import COST_TERMS
 
 HEADERS = {
@@ -41,8 +42,8 @@ TRACKING_COLUMNS = {
 }
 """The columns a tracking task adds (:func:`segway_gym.control.planar.evaluation.tracking_metrics`), by its command."""
 
-SOLVER_COLUMNS = [("mpc_fallbacks", "fallbacks", "{:.0f}"), ("solve_ms_median", "solve (ms)", "{:.2f}"),
-                  ("solve_ms_p99", "p99 (ms)", "{:.2f}")]
+SOLVER_COLUMNS = [(key, header, fmt) for key, (header, fmt) in zip(SOLVER_METRICS, (
+    ("fallbacks", "{:.0f}"), ("solve (ms)", "{:.2f}"), ("p99 (ms)", "{:.2f}")), strict=True)]
 """The columns of a table with a planning controller in it (``mpc``,
 :class:`~segway_gym.control.planar.mpc.SolveStats`): its solves that fell back to LQR, and the median and 99th
 percentile of its solve times."""
@@ -54,7 +55,7 @@ def columns(results: dict) -> list[tuple[str, str, str]]:
     from segway_gym.envs.planar.task import SegwayTask
 
     kind = SegwayTask.from_kwargs(**results.get("env_kwargs", {})).commands.kind
-    planned = any("mpc_solves" in metrics for metrics in results["policies"].values())
+    planned = any(SOLVER_METRICS[0] in metrics for metrics in results["policies"].values())
     return COLUMNS + TRACKING_COLUMNS.get(kind, []) + (SOLVER_COLUMNS if planned else [])
 
 

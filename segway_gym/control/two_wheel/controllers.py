@@ -60,15 +60,21 @@ def linearization(params: two_wheel.TwoWheelParams) -> tuple[np.ndarray, np.ndar
     return a, b
 
 
-def lqr_gain(task: TwoWheelTask) -> np.ndarray:
-    """K (2, 4): the discrete LQR gain at the task's dt for the reward's weights (module docstring)."""
+def lqr_solution(task: TwoWheelTask) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, P)``: the discrete LQR gain (2, 4) at the task's dt for the reward's weights (module docstring), and
+    the Riccati solution (4, 4), sᵀ·P·s the cost LQR pays from the error s = (φ, v − v_cmd, ψ̇ − ψ̇_cmd, φ̇)."""
     w = task.weights
     a, b = linearization(task.params)
     ad, bd = discretize(a, b, task.dt)
     q = np.diag([w.tilt_weight, w.speed_weight, max(w.yaw_rate_weight, MIN_YAW_WEIGHT), w.tilt_rate_weight])
     r = np.eye(2) * max(0.5 * w.torque_weight, 1e-9)  # a zero torque weight would make R singular
     p = scipy.linalg.solve_discrete_are(ad, bd, q, r)
-    return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
+    return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad), p
+
+
+def lqr_gain(task: TwoWheelTask) -> np.ndarray:
+    """K (2, 4) of :func:`lqr_solution`."""
+    return lqr_solution(task)[0]
 
 
 class TwoWheelLQR:
@@ -109,16 +115,3 @@ class TwoWheelZero:
     def __call__(self, observation) -> np.ndarray:
         obs = np.asarray(observation)
         return np.zeros(obs.shape[:-1] + (2,), dtype=np.float32)
-
-
-TWO_WHEEL_BASELINES = ("lqr", "zero")
-
-
-def two_wheel_baseline(name: str, env_kwargs: dict):
-    """The two-wheeled baseline ``name`` (:data:`TWO_WHEEL_BASELINES`) for the task of ``env_kwargs``."""
-    task = TwoWheelTask.from_kwargs(**env_kwargs)
-    if name == "lqr":
-        return TwoWheelLQR(task)
-    if name == "zero":
-        return TwoWheelZero()
-    raise ValueError(f"unknown two-wheeled baseline {name!r}: use one of {', '.join(TWO_WHEEL_BASELINES)}")

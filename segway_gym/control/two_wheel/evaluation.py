@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from segway_gym.control.planning import SOLVER_METRICS, plans, solver_metrics
 from segway_gym.envs.core.contract import MAX_EPISODE_STEPS
 from segway_gym.envs.two_wheel.vector import TwoWheelVectorEnv
 
@@ -26,7 +27,8 @@ every episode; the max is the largest absolute cross-track error of any step."""
 HEADERS = {"success_rate": "success", "mean_return": "return", "mean_cost": "cost / step", "rms_tilt": "rms pitch",
            "rms_speed_error": "rms speed err", "rms_yaw_rate_error": "rms yaw-rate err",
            "rms_cross_track": "rms cross-track", "max_cross_track": "max cross-track",
-           "rms_heading_error": "rms heading err", "mean_progress": "progress (m)", "rms_torque": "rms torque"}
+           "rms_heading_error": "rms heading err", "mean_progress": "progress (m)", "rms_torque": "rms torque",
+           "mpc_fallbacks": "fallbacks", "solve_ms_median": "solve (ms)", "solve_ms_p99": "p99 (ms)"}
 
 
 @dataclass
@@ -105,10 +107,17 @@ def summarize(rollouts: FloorRollouts) -> dict[str, float]:
 
 
 def evaluate(policies: dict, env_id: str, env_kwargs: dict, episodes: int, seed: int):
-    """``(results, rollouts)``: every policy's metrics on the same ``episodes`` seeded episodes."""
-    rollouts = {name: rollout(policy, env_kwargs, episodes, seed) for name, policy in policies.items()}
-    results = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes, "seed": seed,
-               "policies": {name: summarize(r) for name, r in rollouts.items()}}
+    """``(results, rollouts)``: every policy's metrics on the same ``episodes`` seeded episodes; a planning policy's
+    (``mpc``) also its solver's (:func:`~segway_gym.control.planning.solver_metrics`) and, where ``lqr`` is among
+    the policies, its ratios to LQR's."""
+    rollouts, metrics = {}, {}
+    for name, policy in policies.items():
+        rollouts[name] = rollout(policy, env_kwargs, episodes, seed)
+        metrics[name] = {**summarize(rollouts[name]), **solver_metrics(policy)}
+    if "lqr" in policies:
+        for name in [name for name, policy in policies.items() if plans(policy)]:
+            metrics[name] = add_lqr_ratios(metrics[name], metrics["lqr"])
+    results = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes, "seed": seed, "policies": metrics}
     return results, rollouts
 
 
@@ -134,7 +143,7 @@ def add_lqr_ratios(metrics: dict[str, float], lqr_metrics: dict[str, float]) -> 
 def score_against_lqr(policy, env_kwargs: dict, episodes: int, seed: int) -> dict[str, float]:
     """:func:`summarize` of ``policy`` on ``episodes`` episodes seeded by ``seed``, with its ratios to the
     two-wheeled LQR on the same episodes (:func:`add_lqr_ratios`)."""
-    from segway_gym.control.two_wheel.controllers import two_wheel_baseline
+    from segway_gym.control.two_wheel.baselines import two_wheel_baseline
 
     lqr = summarize(rollout(two_wheel_baseline("lqr", env_kwargs), env_kwargs, episodes, seed))
     return add_lqr_ratios(summarize(rollout(policy, env_kwargs, episodes, seed)), lqr)
@@ -149,10 +158,12 @@ TWO_WHEEL_REPORTED = ("success_rate", "mean_return", "mean_cost", "cost_ratio_to
 def shown_metrics(results: dict) -> list[str]:
     """The metrics of the results' task (those that are not NaN for every policy)."""
     values = list(results["policies"].values())
-    return [m for m in METRICS if any(np.isfinite(v[m]) for v in values)]
+    return [m for m in METRICS + SOLVER_METRICS if any(np.isfinite(v.get(m, np.nan)) for v in values)]
 
 
-def _cell(metric: str, value: float) -> str:
+def _cell(metric: str, value: float | None) -> str:
+    if value is None or not np.isfinite(value):
+        return "–"
     return f"{100 * value:.0f}%" if metric == "success_rate" else f"{value:.4g}"
 
 
@@ -160,7 +171,7 @@ def markdown(results: dict) -> str:
     shown = shown_metrics(results)
     lines = [f"# {results['env_id']}: {results['episodes']} episodes, seed {results['seed']}", "",
              "| policy | " + " | ".join(HEADERS[m] for m in shown) + " |", "|---" * (len(shown) + 1) + "|"]
-    lines += [f"| {name} | " + " | ".join(_cell(m, v[m]) for m in shown) + " |"
+    lines += [f"| {name} | " + " | ".join(_cell(m, v.get(m)) for m in shown) + " |"
               for name, v in results["policies"].items()]
     return "\n".join(lines) + "\n"
 
@@ -175,7 +186,7 @@ def print_table(results: dict) -> None:
     for metric in shown:
         table.add_column(HEADERS[metric], justify="right")
     for name, values in results["policies"].items():
-        table.add_row(name, *(_cell(m, values[m]) for m in shown))
+        table.add_row(name, *(_cell(m, values.get(m)) for m in shown))
     Console(width=160).print(table)
 
 

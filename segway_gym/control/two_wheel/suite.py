@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 from segway_gym.control.common import SUITE_METRICS, TILT_BIASES, Condition, designed_for
 from segway_gym.control.two_wheel import evaluation as two_wheel_evaluation
-from segway_gym.control.two_wheel.controllers import two_wheel_baseline
+from segway_gym.control.two_wheel.baselines import two_wheel_baseline
 from segway_gym.envs.registration import TWO_WHEEL_ROBUST_DEFAULTS
 
 DISTURBANCE_KEYS = frozenset(TWO_WHEEL_ROBUST_DEFAULTS) - {"observe_actions"}
