@@ -75,7 +75,8 @@ def test_inside_lqrs_admissible_set_it_hands_over_and_acts_as_lqr():
     observations = np.array([[0.0, 0.02, 0.0, 0.0], [0.1, -0.03, 0.05, 0.02]], dtype=np.float32)
     assert np.array_equal(policy(observations), lqr(observations))
     assert policy.stats.handovers == 2 and policy.stats.solves == 0
-    rows = handover_rows(controllers.lqr_design(TASK), TASK, 0.01, 0.1)
+    design = controllers.lqr_design(TASK)
+    rows = handover_rows(design.ad, design.bd, design.gain, TASK, 0.01, 0.1)
     assert np.max(np.abs(rows @ np.array(HARD_START))) > 1.0  # the hard start is outside it
 
 
@@ -92,6 +93,18 @@ def test_a_known_delay_is_predicted_through():
     start = (0.0, 0.0, 0.0, -2.0)
     assert not episode(controllers.lqr(task), start, kwargs).success[0]
     assert episode(NonlinearMPC(task), start, kwargs).success[0]
+
+
+def test_a_lagging_motor_is_in_the_model():
+    kwargs = {"motor_time_constant": 0.15}
+    task = SegwayTask.from_kwargs(**kwargs)
+    policy = NonlinearMPC(task)
+    assert policy.size == 5 and np.allclose(policy.gain, controllers.lqr_delay(task).gain)
+    starts = evaluation.start_states(kwargs, 8, seed=3)
+    assert evaluation.summarize(evaluation.rollout(controllers.lqr(task), kwargs, starts))["success_rate"] < 0.5
+    assert evaluation.summarize(evaluation.rollout(policy, kwargs, starts))["success_rate"] == 1.0
+    with pytest.raises(ValueError, match="motor_time_constant"):
+        NonlinearMPC(SegwayTask.from_kwargs(**env_kwargs("SegwayGoto-v0"), motor_time_constant=0.02))
 
 
 def test_it_tracks_the_command_of_a_goto_task():

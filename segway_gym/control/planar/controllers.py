@@ -178,6 +178,7 @@ class DelayCompensatedLQR:
         p = scipy.linalg.solve_discrete_are(ad, bd, q, design.r)
         self.gain = np.linalg.solve(design.r + bd.T @ p @ bd, bd.T @ p @ ad).reshape(-1)
         self.closed_loop_eigenvalues = np.linalg.eigvals(ad - bd @ self.gain.reshape(1, -1))
+        self.model, self.cost_to_go = (ad, bd), p  # the design's model and its Riccati solution
         self.reset(1)
 
     def reset(self, num_envs: int = 1) -> None:
