@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
+from segway_gym.envs.core.contract import MAX_EPISODE_STEPS
 from segway_gym.sim import filtering
 
 SUITE_METRICS = ("success_rate", "mean_return", "mean_cost")
@@ -114,20 +115,22 @@ def suite_table(suite: dict) -> str:
     return "\n".join(lines)
 
 
-def write_gif(env, obs, policy, path: Path, every: int = 4) -> None:
-    """The episode ``policy`` rides from ``obs`` (``env`` just reset, with a TimeLimit and ``rgb_array``
-    rendering) as a GIF at ``path``, every ``every``-th frame and the last; closes ``env``."""
+def write_gif(env, obs, policy, path: Path, every: int = 4, max_steps: int = MAX_EPISODE_STEPS) -> None:
+    """The episode ``policy`` rides from ``obs`` (``env`` just reset, with ``rgb_array`` rendering) as a GIF at
+    ``path``: every ``every``-th frame and the last, at most ``max_steps`` steps, each frame shown for the
+    ``every`` steps it stands for (25 fps at the envs' 10 ms); closes ``env``."""
     import imageio.v2 as imageio
 
     if hasattr(policy, "reset"):
         policy.reset(1)
     columns = getattr(policy, "observation_size", len(obs))
     frames = [env.render()]
-    for step in range(1, env.spec.max_episode_steps + 1):
+    for step in range(1, max_steps + 1):
         obs, _, terminated, truncated, _ = env.step(policy(obs[None, :columns])[0])
         if step % every == 0 or terminated or truncated:
             frames.append(env.render())
         if terminated or truncated:
             break
     env.close()
-    imageio.mimsave(path, frames, duration=every * env.unwrapped.dt, loop=0)
+    # imageio's GIF writer (pillow) takes each frame's duration in milliseconds.
+    imageio.mimsave(path, frames, duration=1000.0 * every * env.unwrapped.dt, loop=0)

@@ -8,6 +8,7 @@ import pytest
 from conftest import run_script
 
 from segway_gym.control.planar import baselines, evaluation
+from segway_gym.envs.registration import ALL_ENV_IDS
 
 
 def test_end_to_end_writes_every_file_with_the_schema(tmp_path):
@@ -251,3 +252,16 @@ def test_a_model_without_its_run_folder_needs_trust_and_then_is_named_as_unnorma
                          "ppo")
     assert trusted.returncode == 0, trusted.stderr
     assert "how its run normalised observations is unknown" in trusted.stderr
+
+
+@pytest.mark.parametrize("env_id", ALL_ENV_IDS)
+def test_video_writes_a_gif_per_policy_on_every_id_at_the_envs_pace(env_id, tmp_path, capsys):
+    from PIL import Image
+
+    from segway_gym.cli import evaluate
+
+    out = tmp_path / "out"
+    assert evaluate.main(["zero", "--env", env_id, "--episodes", "1", "--no-plots", "--video", "--out", str(out)]) == 0
+    assert "video_zero.gif" in capsys.readouterr().out
+    with Image.open(out / "video_zero.gif") as gif:
+        assert gif.n_frames >= 2 and gif.info["duration"] == 40  # ms: every 4th frame of 10 ms steps

@@ -22,7 +22,7 @@ It solves as every family's MPC does (:mod:`segway_gym.control.planning`). It ne
 LQR follows pure pursuit's commands, which the plan improves on everywhere, and a failed or late solve falls
 back to that LQR's action for the step. A known action delay is compensated by prediction, as the planar
 MPC does; the motor lag is not modelled; the sensor's noise and bias are taken as they come (the two-wheeled
-family has no filter yet).
+family has no filter yet). The derivation and its limits: ``docs/physics.md``, "Model predictive control (``mpc``)".
 """
 
 from __future__ import annotations
