@@ -12,8 +12,9 @@ state in the caller's memory instead::
 
 ``name=`` (``export.py --c-name``) names the functions something else, and the
 header's macros after it (``SEGWAY_POLICY_OBS_SIZE`` by default), so that two
-policies link into one firmware. Every other symbol is ``static``, and the
-header's guard is a valid identifier whatever the file is called.
+policies link into one firmware, and the header's include guard (``SEGWAY_POLICY_H``), so that their headers
+include together wherever their files are. Every other symbol is ``static``; a name that clashes with C's
+library (``tanhf``, ``exp``) or with them (``obs_offset``, ``layer0_weight``) is refused.
 
 The weights are ``static const float`` arrays (they stay in flash), the function
 allocates nothing (two stack buffers as wide as the widest layer) and calls only
@@ -40,17 +41,41 @@ C_KEYWORDS = frozenset(
     "_Bool _Complex _Imaginary".split())
 
 
+C_LIBRARY = frozenset(
+    # <math.h>, with the float and long double forms of each function
+    [f"{base}{suffix}" for base in (
+        "acos asin atan atan2 cos sin tan acosh asinh atanh cosh sinh tanh exp exp2 expm1 frexp ilogb ldexp log "
+        "log10 log1p log2 logb modf scalbn scalbln cbrt fabs hypot pow sqrt erf erfc lgamma tgamma ceil floor "
+        "nearbyint rint lrint llrint round lround llround trunc fmod remainder remquo copysign nan nextafter "
+        "nexttoward fdim fmax fmin fma").split() for suffix in ("", "f", "l")]
+    # <stdlib.h>, <string.h>, <stdio.h>, and what a program needs
+    + ("abs labs llabs div ldiv atof atoi atol atoll strtod strtof strtol strtoul malloc calloc realloc free "
+       "abort exit atexit getenv system qsort bsearch rand srand memcpy memmove memset memcmp memchr strcpy "
+       "strncpy strcat strncat strcmp strncmp strlen strchr strrchr strstr strtok printf fprintf sprintf "
+       "snprintf scanf fopen fclose fread fwrite puts putchar getchar main isnan isinf isfinite").split())
+"""C standard library functions that a policy's function must not be named (it would not link, or not compile)."""
+OWN_SYMBOLS = re.compile(r"(obs_offset|obs_scale|action_low|action_high|filter_\w+|layer\d+_\w+)")
+"""The generated source's own static arrays: a function of one of their names would clash with them."""
+
+
 def c_name(name: str) -> str:
-    """``name`` if it is a C identifier that is not a keyword (nor reserved: no leading underscore); ExportError."""
+    """``name`` if it is a C identifier that is not a keyword (nor reserved: no leading underscore) and that, with
+    the ``_reset`` and ``_step`` a policy with state adds, clashes neither with C's library nor with the source's
+    own symbols; ExportError."""
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name) or name in C_KEYWORDS:
         raise ExportError(f"--c-name must be a C identifier (letters, digits and _, starting with a letter, not a "
                           f"keyword), got {name!r}")
+    for symbol in (name, f"{name}_reset", f"{name}_step"):
+        if symbol in C_LIBRARY or OWN_SYMBOLS.fullmatch(symbol):
+            owner = "C's library function" if symbol in C_LIBRARY else "the generated source's array"
+            raise ExportError(f"--c-name {name!r} clashes with {owner} {symbol!r}: choose another name")
     return name
 
 
-def guard_of(header: Path) -> str:
-    """An include guard from a header's file name, valid C whatever the name (``1st.h``: ``SEGWAY_1ST_H``)."""
-    return "SEGWAY_" + re.sub(r"[^A-Za-z0-9]", "_", header.stem).upper() + "_H"
+def guard_of(name: str) -> str:
+    """The header's include guard: from the function's name (``left_policy``: ``LEFT_POLICY_H``), so that the
+    headers of two differently named exports can be included together, whatever their files are called."""
+    return f"{c_name(name).upper()}_H"
 
 
 def _float(value) -> str:
@@ -153,7 +178,7 @@ def write_c(policy: ExportedPolicy, path: str | Path, name: str = FUNCTION) -> t
     if path.suffix != ".c":
         raise ExportError(f"{path}: the C export is a .c file (its header is written beside it)")
     header = path.with_suffix(".h")
-    guard = guard_of(header)
+    guard = guard_of(function)
     arrays, meta = policy.arrays, policy.metadata
     n_obs, n_act = policy.observation_size, policy.action_size
     width = max([n_obs] + [weights[0].shape[0] for op, weights in policy.layers if op["op"] == "linear"]

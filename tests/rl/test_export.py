@@ -251,6 +251,20 @@ def test_any_file_name_gives_valid_c_and_two_named_exports_link_into_one_program
     for bad in ("1st", "int", "_x", "a-b"):
         with pytest.raises(ExportError, match="--c-name must be a C identifier"):
             write(good, tmp_path / "bad.c", c_name=bad)
+    for clashing in ("tanhf", "exp", "obs_offset", "layer0_weight", "filter_gain", "layer0"):  # layer0_step too
+        with pytest.raises(ExportError, match=f"--c-name '{clashing}' clashes with"):
+            write(good, tmp_path / "bad.c", c_name=clashing)
+    # Two exports of one file name in two folders, told apart by their names alone: their headers include together.
+    for side in ("left", "right"):
+        (tmp_path / side).mkdir()
+        write(good, tmp_path / side / "policy.c", c_name=f"{side}_policy")
+    assert "#ifndef LEFT_POLICY_H" in (tmp_path / "left" / "policy.h").read_text()
+    both = tmp_path / "both.c"
+    both.write_text('#include "left/policy.h"\n#include "right/policy.h"\n'
+                    "int main(void) { float obs[RIGHT_POLICY_OBS_SIZE] = {0}, a; left_policy(obs, &a);"
+                    " right_policy(obs, &a); return a > 2.0f; }\n")
+    subprocess.run([compiler, *flags, "-I", str(tmp_path), "-o", str(tmp_path / "both"), str(both),
+                    str(tmp_path / "left" / "policy.c"), str(tmp_path / "right" / "policy.c"), "-lm"], check=True)
     with pytest.raises(ExportError, match="not a .c file"):
         write(good, tmp_path / "p.npz", c_name="left_policy")
 
