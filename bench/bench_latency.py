@@ -1,6 +1,8 @@
-"""Time per call of one policy on one observation: SB3 predict, onnxruntime, the numpy forward, compiled C.
+"""Time per call of one policy on one observation: SB3 predict, onnxruntime, the numpy forward, compiled C; or
+a planning controller's solve times per step.
 
     python bench/bench_latency.py runs/demo/best_model.zip [--calls 20000]
+    python bench/bench_latency.py --controller mpc [--env Segway-v0] [--episodes 100]
 
 Any train.py model: a plain MLP, a history of readings (``frame_stack``: the shells stack, the C
 function takes the stack) or a recurrent one (``ppo_lstm``: each call advances its state).
@@ -9,6 +11,12 @@ The model is exported to each format in a temporary folder. "C (ctypes)" calls t
 compiled function from Python, so it includes ctypes' own overhead; "C (native)"
 is a C loop timing the function itself, as a controller's firmware would call it.
 Each time is the median of five runs; the budget is a 100 Hz control loop's 10 ms.
+
+With --controller, the baseline (``mpc``) runs the evaluation's episodes (the task's own starts, and on the
+planar ids every other start of evaluate.py's region-of-attraction map, where it must recover) and the table
+gives its solve times: the median, the 99th percentile and the worst, over the steps it planned (the steps it
+handed over to LQR cost one matrix product), its fallbacks to LQR, and the real-time factor: the env's dt over
+the 99th percentile of a solve.
 """
 
 from __future__ import annotations
@@ -66,11 +74,50 @@ def per_call(function, calls: int, repeats: int = 5) -> float:
     return statistics.median(times)
 
 
+def controller_latency(name: str, env_id: str, episodes: int, seed: int = 0) -> None:
+    """The solve-time table of the baseline ``name`` on ``env_id`` (see the module's docstring)."""
+    from segway_gym.control.families import control_of
+    from segway_gym.control.planar import evaluation
+    from segway_gym.envs import registration
+    from segway_gym.envs.registration import family_of
+
+    kwargs = registration.env_kwargs(env_id)
+    family = control_of(env_id)
+    policy = family.baseline(name, kwargs, seed)
+    task = family_of(env_id).task_class().from_kwargs(**kwargs)
+    dt = float(task.dt)
+    runs = [("the task's starts", lambda: family.evaluator(kwargs, episodes, seed)(policy))]
+    if family_of(env_id).name == "planar":
+        tilts, rates = evaluation.roa_axes(task)
+        runs.append(("the region-of-attraction map (441 starts)",
+                     lambda: evaluation.region_of_attraction(policy, kwargs, tilts[::2], rates[::2])))
+    print(f"{name} on {env_id} (dt {dt * 1e3:g} ms), {episodes} episodes")
+    print("| episodes | steps planned | fallbacks | solve median | p99 | worst | real-time factor |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for label, run in runs:
+        run()
+        stats = policy.stats
+        times = np.asarray(stats.solve_times)
+        p99 = float(np.percentile(times, 99)) if len(times) else float("nan")
+        median = float(np.median(times)) if len(times) else float("nan")
+        worst = float(times.max()) if len(times) else float("nan")
+        print(f"| {label} | {stats.solves} of {stats.solves + stats.handovers} | {stats.fallbacks} | "
+              f"{median * 1e3:.2f} ms | {p99 * 1e3:.2f} ms | {worst * 1e3:.2f} ms | {dt / p99:.1f}× |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("model", help="an SB3 model .zip in its run folder")
+    parser.add_argument("model", nargs="?", help="an SB3 model .zip in its run folder")
     parser.add_argument("--calls", type=int, default=20_000, help="calls per timing run (default 20000)")
+    parser.add_argument("--controller", help="time this planning baseline instead (mpc)")
+    parser.add_argument("--env", default="Segway-v0", help="its env id (default Segway-v0)")
+    parser.add_argument("--episodes", type=int, default=100, help="its episodes (default 100)")
     args = parser.parse_args()
+    if args.controller:
+        controller_latency(args.controller, args.env, args.episodes)
+        return
+    if args.model is None:
+        parser.error("give a model, or --controller")
 
     import torch
 

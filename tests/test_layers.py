@@ -80,7 +80,7 @@ def test_every_import_runs_down_the_layers():
 
 FAMILIES = ("planar", "two_wheel")
 """The model families: each has a folder in envs/ and in control/ (and the two-wheeled one its physics in sim/)."""
-SHARED = ("segway_gym.envs.core", "segway_gym.control.common")
+SHARED = ("segway_gym.envs.core", "segway_gym.control.common", "segway_gym.control.planning")
 """What every family builds on: it imports no family's module."""
 REGISTRIES = ("segway_gym.envs.registration", "segway_gym.control.families")
 """The records that name each family's parts: the only modules of envs/ and control/ that import several."""
