@@ -156,6 +156,9 @@ def casadi():
         import casadi as ca
     except ImportError:
         raise ImportError('mpc needs CasADi: pip install "segway-gym[optimal]"') from None
+    if not ca.has_conic("daqp"):  # the QP solver ships with CasADi's wheels from 3.7 on
+        raise ImportError(f'mpc needs CasADi with its DAQP plugin, this is CasADi {ca.__version__}: '
+                          f'pip install "segway-gym[optimal]"')
     return ca
 
 

@@ -2,11 +2,11 @@
 
 At each step the controller plans the next ``horizon`` intervals of ``hold`` env steps each on the exact
 model of the env (eq. 1.28, integrated by the env's own RK4 at its dt and substeps: the prediction is the
-env's step, not an approximation of it), and applies the plan's first action. The plan minimises
+env's step, not an approximation of it), and applies the plan's first action. The plan minimises::
 
     sum_k hold·[(s_k - s_ref)ᵀ Q (s_k - s_ref) + R·a_k²]  +  (s_N - s_ref)ᵀ P (s_N - s_ref)  +  w·e
 
-over the actions a_0..a_{N-1} and one slack e >= 0, subject to
+over the actions a_0..a_{N-1} and one slack e >= 0, subject to::
 
     |a_k| <= 1 (the motor limit),  |phi_k| <= tilt_limit - tilt_margin + e,
     |x_k|·tilt_limit/track_limit <= tilt_limit - tilt_margin + e   (k = 1..N).
@@ -244,4 +244,4 @@ def mpc(task: SegwayTask | None = None, settings: MPCSettings | None = None):
     return FilteredPolicy(controller, task.env_kwargs())
 
 
-__all__ = ["MPCSettings", "NonlinearMPC", "handover_rows", "mpc"]
+__all__ = ["NonlinearMPC", "handover_rows", "mpc"]
