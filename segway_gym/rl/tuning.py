@@ -133,11 +133,34 @@ class Study:
         return [] if self.seeds is not None else load_space(self.algo, self.env_id, self.hyperparams_path)
 
 
+def in_memory(url: str) -> bool:
+    """Whether an RDB URL names an in-memory SQLite database (``sqlite://``, ``sqlite:///:memory:``,
+    ``mode=memory``).
+
+    >>> in_memory("sqlite:///:memory:"), in_memory("sqlite://"), in_memory("sqlite:///study.db")
+    (True, True, False)
+    """
+    try:
+        from sqlalchemy.engine import make_url
+
+        parsed = make_url(url)
+    except Exception:  # a malformed URL: RDBStorage says why
+        return False
+    if parsed.get_backend_name() != "sqlite":
+        return False
+    database = (parsed.database or "").strip()
+    return database in ("", ":memory:") or parsed.query.get("mode") == "memory" or "mode=memory" in database
+
+
 def rdb_storage(url: str):
     """Optuna's storage of an RDB URL, connected; a one-line ConfigError (the password hidden) where the URL is
     malformed, names a database or driver that is not installed, or the server cannot be reached."""
     import optuna
 
+    if in_memory(url):
+        raise ConfigError(f"--storage {url}: an in-memory SQLite database lives and dies with one process, so each "
+                          f"worker would search a study of its own and nothing would be kept; give a file "
+                          f"(sqlite:///study.db), or leave --storage out for the journal file")
     try:
         return optuna.storages.RDBStorage(url)
     except Exception as error:  # SQLAlchemy raises many kinds, with long messages: the first line says it

@@ -191,6 +191,8 @@ def test_a_seed_sweep_runs_one_trial_per_seed(tmp_path):
     (["--trials", "2", "--study", "two\nlines"], "--study must be a name"),
     (["--trials", "2", "--storage", "nosuchdialect://x"], "--storage nosuchdialect://x"),
     (["--trials", "2", "--storage", "postgresql+psycopg://me:secret@127.0.0.1:1/db"], "--storage postgresql"),
+    (["--trials", "2", "--storage", "sqlite:///:memory:"], "an in-memory SQLite database"),
+    (["--trials", "2", "--storage", "sqlite://"], "an in-memory SQLite database"),
 ])
 def test_bad_studies_are_one_line_errors_before_any_trial(tmp_path, args, message):
     base = ["--algo", "ppo", "--study", "bad", "--out", str(tmp_path / "bad")]
