@@ -48,6 +48,11 @@ from segway_gym.sim.validation import seed, writable_folder
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # videos render off-screen
 
+MAX_EPISODES = 10_000
+"""--episodes' bound: the episodes run as one batch, whose records (about 60 kB an episode) must fit in memory."""
+MAX_ROA_GRID = 101
+"""--roa-grid's bound: 101 × 101 starts are one batch of 10,201 episodes (about 0.6 GB of records)."""
+
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     from segway_gym.control.planar.evaluation import ROA_GRID, ROA_MAX_RATE
@@ -218,8 +223,8 @@ EVALUATORS = {"planar": evaluate_planar, "two_wheel": evaluate_two_wheel}
 def main(argv: list[str] | None = None, prog: str = "evaluate.py") -> int:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error("--episodes must be at least 1")
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        parser.error(f"--episodes must be in [1, {MAX_EPISODES}], got {args.episodes}")
     if args.video and args.out is None:
         parser.error("--video needs --out")
 
@@ -227,10 +232,13 @@ def main(argv: list[str] | None = None, prog: str = "evaluate.py") -> int:
         seed("--seed", args.seed)
         if args.out is not None:  # a folder it can write, before the evaluation rather than after
             writable_folder(args.out, "--out")
-        if not (np.isfinite(args.roa_max_rate) and args.roa_max_rate > 0):
-            raise ValueError(f"--roa-max-rate must be a positive number (rad/s), got {args.roa_max_rate}")
-        if args.roa_grid < 2:
-            raise ValueError(f"--roa-grid must be at least 2, got {args.roa_grid}")
+        from segway_gym.envs.core.contract import MAX_START_RATE
+
+        if not (np.isfinite(args.roa_max_rate) and 0 < args.roa_max_rate <= MAX_START_RATE):
+            raise ValueError(f"--roa-max-rate must be a number in (0, {MAX_START_RATE:g}] rad/s (the fastest start an "
+                             f"env takes), got {args.roa_max_rate}")
+        if not 2 <= args.roa_grid <= MAX_ROA_GRID:
+            raise ValueError(f"--roa-grid must be in [2, {MAX_ROA_GRID}], got {args.roa_grid}")
         evaluate(args)
     except (PolicyError, ValueError, TypeError) as error:
         print(f"{prog}: error: {error}", file=sys.stderr)

@@ -3,6 +3,7 @@
 Each defect of the issue that asked for this has a test here, reproduced with short budgets.
 """
 
+import contextlib
 import csv
 import io
 import json
@@ -317,11 +318,20 @@ def test_ctrl_c_during_start_up_is_one_line(tmp_path):
     assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("args, message", [(["--roa-max-rate", "nan"], "--roa-max-rate must be a positive number"),
-                                           (["--roa-grid", "1"], "--roa-grid must be at least 2")])
-def test_evaluate_refuses_bad_map_settings_in_one_line(args, message):
-    result = script("evaluate.py", "lqr", "--episodes", "2", *args)
-    assert result.returncode != 0 and message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+@pytest.mark.parametrize("args, message", [
+    (["--roa-max-rate", "nan"], "--roa-max-rate must be a number in (0, 100]"),
+    (["--roa-max-rate", "1e308"], "--roa-max-rate must be a number in (0, 100]"),  # printed 1681 starts
+    (["--roa-grid", "1"], "--roa-grid must be in [2, 101]"),
+    (["--roa-grid", "100000"], "--roa-grid must be in [2, 101]"),  # a MemoryError
+    (["--episodes", "100000000"], "--episodes must be in [1, 10000]"),  # killed at 24 GB
+])
+def test_evaluate_refuses_bad_map_settings_and_sizes_in_one_line_before_running(args, message, capsys):
+    from segway_gym.cli import evaluate
+
+    with pytest.raises(SystemExit) if args[0] == "--episodes" else contextlib.nullcontext():
+        assert evaluate.main(["lqr", "--episodes", "2", *args]) == 2
+    error = capsys.readouterr().err
+    assert message in error.strip().splitlines()[-1] and "Traceback" not in error  # argparse's usage before it
 
 
 def test_the_lock_is_released_when_its_holder_dies(tmp_path):
