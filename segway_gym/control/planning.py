@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from segway_gym.errors import PolicyError
 from segway_gym.sim.validation import integer, non_negative, positive
 
 MODELS = ("nonlinear", "linear")
@@ -150,15 +151,20 @@ SOLVER_METRICS = ("mpc_fallbacks", "solve_ms_median", "solve_ms_p99")
 """What an evaluation's table shows of a planning policy's :func:`solver_metrics`."""
 
 
+class MissingSolver(PolicyError, ImportError):
+    """``mpc`` without CasADi (or without its DAQP plugin): an ImportError, and a PolicyError, so that a command line
+    says it in one line, naming the extra that installs it."""
+
+
 def casadi():
-    """The CasADi module, or an ImportError that says which extra installs it."""
+    """The CasADi module, or a :class:`MissingSolver` that says which extra installs it."""
     try:
         import casadi as ca
     except ImportError:
-        raise ImportError('mpc needs CasADi: pip install "segway-gym[optimal]"') from None
+        raise MissingSolver('mpc needs CasADi: pip install "segway-gym[optimal]"') from None
     if not ca.has_conic("daqp"):  # the QP solver ships with CasADi's wheels from 3.7 on
-        raise ImportError(f'mpc needs CasADi with its DAQP plugin, this is CasADi {ca.__version__}: '
-                          f'pip install "segway-gym[optimal]"')
+        raise MissingSolver(f'mpc needs CasADi with its DAQP plugin, this is CasADi {ca.__version__}: '
+                            f'pip install "segway-gym[optimal]"')
     return ca
 
 
@@ -291,5 +297,5 @@ class RecedingHorizon:
         return np.concatenate([plan[:, 1:], plan[:, -1:]], axis=1)
 
 
-__all__ = ["MODELS", "MPCSettings", "RecedingHorizon", "SOLVER_METRICS", "SolveStats", "casadi", "plans",
-           "solver_metrics", "sqp_step"]
+__all__ = ["MODELS", "MPCSettings", "MissingSolver", "RecedingHorizon", "SOLVER_METRICS", "SolveStats", "casadi",
+           "plans", "solver_metrics", "sqp_step"]

@@ -85,3 +85,11 @@ def test_bad_settings_and_observations_are_refused():
         TwoWheelMPC(PATH, {"horizon": 5})
     with pytest.raises(ValueError, match=r"observation must have shape \(14,\)"):
         TwoWheelMPC(PATH, SHORT)(np.zeros(6))
+
+
+def test_without_casadi_the_baseline_says_which_extra_to_install(monkeypatch):
+    from segway_gym.errors import PolicyError
+
+    monkeypatch.setitem(__import__("sys").modules, "casadi", None)  # import casadi now fails
+    with pytest.raises(PolicyError, match=r"segway-gym\[optimal\]"):
+        two_wheel_baseline("mpc", env_kwargs("SegwayPath-v0"))

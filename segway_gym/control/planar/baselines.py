@@ -38,10 +38,7 @@ def baseline(name: str, env_kwargs: dict, seed: int = 0) -> Policy:
     if name == "mpc":
         from segway_gym.control.planar import mpc  # CasADi is imported only for it
 
-        try:
-            return mpc.mpc(task)
-        except ImportError as error:
-            raise PolicyError(str(error)) from None
+        return mpc.mpc(task)
     if name == "pid":
         return controllers.pd(task)
     if name == "zero":

@@ -91,7 +91,7 @@ class NonlinearMPC:
             undelayed = dataclasses.replace(task, actuator=dataclasses.replace(task.actuator, action_delay=0))
             lagged = DelayCompensatedLQR(undelayed)
             self.gain, self.terminal_cost, (ad, bd) = lagged.gain, lagged.cost_to_go, lagged.model
-            self.lag_decay = math.exp(-task.dt / self.time_constant)
+            self.lag_decay = lagged.lag_decay
         else:
             self.gain, self.terminal_cost, ad, bd = design.gain, design.cost_to_go, design.ad, design.bd
             self.lag_decay = None

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from segway_gym.control.two_wheel.controllers import TwoWheelLQR, TwoWheelZero
 from segway_gym.envs.two_wheel.task import TwoWheelTask
-from segway_gym.errors import PolicyError
 
 TWO_WHEEL_BASELINES = ("lqr", "mpc", "zero")
 """The two-wheeled baselines' names (the module docstring)."""
@@ -25,10 +24,7 @@ def two_wheel_baseline(name: str, env_kwargs: dict):
     if name == "mpc":
         from segway_gym.control.two_wheel import mpc  # CasADi is imported only for it
 
-        try:
-            return mpc.two_wheel_mpc(task)
-        except ImportError as error:
-            raise PolicyError(str(error)) from None
+        return mpc.two_wheel_mpc(task)
     if name == "zero":
         return TwoWheelZero()
     raise ValueError(f"unknown two-wheeled baseline {name!r}: use one of {', '.join(TWO_WHEEL_BASELINES)}")

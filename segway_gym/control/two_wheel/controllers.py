@@ -77,6 +77,15 @@ def lqr_gain(task: TwoWheelTask) -> np.ndarray:
     return lqr_solution(task)[0]
 
 
+def observation_batch(observation, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(obs, batch)``: a (size,) or (N, size) observation as float64, and as a (N, size) batch; a ValueError
+    naming the shapes a two-wheeled controller takes otherwise."""
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.shape[-1:] != (size,) or obs.ndim not in (1, 2):
+        raise ValueError(f"observation must have shape ({size},) or (N, {size}), got {obs.shape}")
+    return obs, np.atleast_2d(obs)
+
+
 class TwoWheelLQR:
     """LQR riding on the commands (``goal="ride"``) or on pure pursuit's (``goal="path"``): module docstring."""
 
@@ -97,11 +106,7 @@ class TwoWheelLQR:
         return np.full(len(obs), self.path_speed), self.path_speed * curvature
 
     def __call__(self, observation) -> np.ndarray:
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.shape[-1:] != (self.observation_size,) or obs.ndim not in (1, 2):
-            raise ValueError(f"observation must have shape ({self.observation_size},) or (N, "
-                             f"{self.observation_size}), got {obs.shape}")
-        batch = np.atleast_2d(obs)
+        obs, batch = observation_batch(observation, self.observation_size)
         speed_command, yaw_rate_command = self.commands(batch)
         error = np.column_stack([batch[:, 0], batch[:, 2] - speed_command, batch[:, 3] - yaw_rate_command,
                                  batch[:, 1]])

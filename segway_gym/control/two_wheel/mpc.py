@@ -34,7 +34,7 @@ import numpy as np
 
 from segway_gym.control.common import ActionsInFlight
 from segway_gym.control.planning import MPCSettings, RecedingHorizon, casadi, sqp_step
-from segway_gym.control.two_wheel.controllers import TwoWheelLQR, lqr_solution
+from segway_gym.control.two_wheel.controllers import TwoWheelLQR, lqr_solution, observation_batch
 from segway_gym.envs.two_wheel.task import TwoWheelTask
 from segway_gym.sim import two_wheel
 
@@ -148,11 +148,7 @@ class TwoWheelMPC:
         self._in_flight = ActionsInFlight(self.delay, num_envs, action_size=2)
 
     def __call__(self, observation) -> np.ndarray:
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.shape[-1:] != (self.observation_size,) or obs.ndim not in (1, 2):
-            raise ValueError(f"observation must have shape ({self.observation_size},) or (N, "
-                             f"{self.observation_size}), got {obs.shape}")
-        batch = np.atleast_2d(obs)
+        obs, batch = observation_batch(observation, self.observation_size)
         if len(batch) != len(self._horizon.plans):
             self.reset(len(batch))
         fallback = np.asarray(self.lqr(batch), dtype=np.float64)
