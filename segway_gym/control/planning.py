@@ -280,7 +280,10 @@ class RecedingHorizon:
     def solve(self, start: np.ndarray, parameters: np.ndarray, plan: np.ndarray, iterations: int):
         """The plan (action size × horizon) after ``iterations`` SQP iterations from ``plan``, or None if one failed."""
         for _ in range(iterations):
-            solved, change = self.step(start, plan, parameters)
+            try:
+                solved, change = self.step(start, plan, parameters)
+            except RuntimeError:  # CasADi refuses a QP that a diverged prediction made non-finite
+                return None
             plan = np.asarray(solved).reshape(self.action_size, self.settings.horizon)
             if not (np.all(np.isfinite(plan)) and math.isfinite(float(change))):
                 return None

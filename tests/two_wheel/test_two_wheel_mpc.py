@@ -93,3 +93,12 @@ def test_without_casadi_the_baseline_says_which_extra_to_install(monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "casadi", None)  # import casadi now fails
     with pytest.raises(PolicyError, match=r"segway-gym\[optimal\]"):
         two_wheel_baseline("mpc", env_kwargs("SegwayPath-v0"))
+
+
+def test_a_prediction_that_diverges_falls_back_to_lqr_and_is_counted():
+    # At a 0.5 s step the plan's RK4 diverges and CasADi refuses the QP it makes: a failed solve, not a traceback.
+    task = TwoWheelTask.from_kwargs(goal="ride", dt=0.5)
+    policy = TwoWheelMPC(task, SHORT)
+    observation = np.array([0.05, 0.1, 0.2, 0.0, 1.0, 0.3], dtype=np.float32)
+    assert np.array_equal(policy(observation), policy.lqr(observation))
+    assert policy.stats.failed == policy.stats.solves == 1
